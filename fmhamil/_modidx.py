@@ -27,4 +27,8 @@ d = { 'settings': { 'branch': 'main',
                               'fmhamil.mesh.TriMesh.copy': ('mesh.html#trimesh.copy', 'fmhamil/mesh.py'),
                               'fmhamil.mesh.TriMesh.key': ('mesh.html#trimesh.key', 'fmhamil/mesh.py'),
                               'fmhamil.mesh.TriMesh.n_faces': ('mesh.html#trimesh.n_faces', 'fmhamil/mesh.py'),
-                              'fmhamil.mesh.TriMesh.n_vertices': ('mesh.html#trimesh.n_vertices', 'fmhamil/mesh.py')}}}
+                              'fmhamil.mesh.TriMesh.n_vertices': ('mesh.html#trimesh.n_vertices', 'fmhamil/mesh.py'),
+                              'fmhamil.mesh._midpoint_subdivide': ('mesh.html#_midpoint_subdivide', 'fmhamil/mesh.py'),
+                              'fmhamil.mesh.find_data_dir': ('mesh.html#find_data_dir', 'fmhamil/mesh.py'),
+                              'fmhamil.mesh.icosphere': ('mesh.html#icosphere', 'fmhamil/mesh.py'),
+                              'fmhamil.mesh.torus': ('mesh.html#torus', 'fmhamil/mesh.py')}}}

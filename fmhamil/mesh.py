@@ -12,7 +12,7 @@ import numpy as np
 from .errors import (EmptyMeshError, FaceIndexError, NonFiniteError, NonTriangleError, ShapeError)
 
 # %% auto #0
-__all__ = ['TriMesh']
+__all__ = ['TriMesh', 'icosphere', 'torus', 'find_data_dir']
 
 # %% ../nbs/00_mesh.ipynb #d9629572
 class TriMesh:
@@ -70,3 +70,60 @@ class TriMesh:
     def __repr__(self):
         nm = f" {self.name!r}" if self.name else ""
         return f"TriMesh{nm}(n_vertices={self.n_vertices}, n_faces={self.n_faces})"
+
+# %% ../nbs/00_mesh.ipynb #763c3a31
+def _midpoint_subdivide(V:np.ndarray, F:np.ndarray):
+    "One 1-to-4 subdivision: a new vertex at each edge midpoint. Returns (V', F')."
+    E = np.sort(np.concatenate([F[:, [0, 1]], F[:, [1, 2]], F[:, [2, 0]]]), axis=1)
+    E, inv = np.unique(E, axis=0, return_inverse=True)
+    mid = V.shape[0] + inv.reshape(3, -1).T            # (m, 3): midpoint index of edges 01, 12, 20
+    V2 = np.vstack([V, 0.5 * (V[E[:, 0]] + V[E[:, 1]])])
+    a, b, c = F.T; ab, bc, ca = mid.T
+    F2 = np.concatenate([np.stack([a, ab, ca], 1), np.stack([ab, b, bc], 1),
+                         np.stack([ca, bc, c], 1), np.stack([ab, bc, ca], 1)])
+    return V2, F2
+
+def icosphere(subdivisions:int=3, radius:float=1.0) -> TriMesh:
+    "Sphere of `radius` from an icosahedron subdivided `subdivisions` times (10·4^s + 2 vertices)."
+    t = (1 + 5 ** 0.5) / 2
+    V = np.array([[-1, t, 0], [1, t, 0], [-1, -t, 0], [1, -t, 0], [0, -1, t], [0, 1, t],
+                  [0, -1, -t], [0, 1, -t], [t, 0, -1], [t, 0, 1], [-t, 0, -1], [-t, 0, 1]], float)
+    F = np.array([[0, 11, 5], [0, 5, 1], [0, 1, 7], [0, 7, 10], [0, 10, 11], [1, 5, 9], [5, 11, 4],
+                  [11, 10, 2], [10, 7, 6], [7, 1, 8], [3, 9, 4], [3, 4, 2], [3, 2, 6], [3, 6, 8],
+                  [3, 8, 9], [4, 9, 5], [2, 4, 11], [6, 2, 10], [8, 6, 7], [9, 8, 1]])
+    V /= np.linalg.norm(V, axis=1, keepdims=True)
+    for _ in range(subdivisions):
+        V, F = _midpoint_subdivide(V, F)
+        V /= np.linalg.norm(V, axis=1, keepdims=True)
+    return TriMesh(radius * V, F, name=f"icosphere{subdivisions}")
+
+def torus(n_major:int=48, n_minor:int=24, R:float=1.0, r:float=0.35) -> TriMesh:
+    "Torus with major radius `R` and tube radius `r` on an `n_major` × `n_minor` grid (outward normals)."
+    u, v = np.meshgrid(np.arange(n_major) * 2 * np.pi / n_major, np.arange(n_minor) * 2 * np.pi / n_minor, indexing="ij")
+    V = np.stack([(R + r * np.cos(v)) * np.cos(u), (R + r * np.cos(v)) * np.sin(u), r * np.sin(v)], -1).reshape(-1, 3)
+    i, j = np.meshgrid(np.arange(n_major), np.arange(n_minor), indexing="ij")
+    a = i * n_minor + j; b = ((i + 1) % n_major) * n_minor + j
+    c = ((i + 1) % n_major) * n_minor + (j + 1) % n_minor; d = i * n_minor + (j + 1) % n_minor
+    F = np.concatenate([np.stack([a, b, c], -1).reshape(-1, 3), np.stack([a, c, d], -1).reshape(-1, 3)])
+    return TriMesh(V, F, name="torus")
+
+# %% ../nbs/00_mesh.ipynb #3ca13758
+import os
+from pathlib import Path
+
+from .errors import DataNotFoundError
+
+def find_data_dir(path=None, required:bool|None=None) -> Path|None:
+    "The reference-data folder: `path`, `$FMHAMIL_DATA`, or `shared/data` beside cwd or a parent; `None` if absent and not `required`."
+    if required is None: required = bool(os.environ.get("CI"))
+    cands = [Path(path)] if path is not None else []
+    if path is None and os.environ.get("FMHAMIL_DATA"): cands.append(Path(os.environ["FMHAMIL_DATA"]))
+    if path is None:
+        here = Path.cwd().resolve()
+        cands += [p / "shared" / "data" for p in [here, *here.parents]]
+    for c in cands:
+        if c.is_dir(): return c
+    if required:
+        raise DataNotFoundError(f"no reference-data folder found (looked at {[str(c) for c in cands[:4]]}...); "
+                                "put the meshes in ../shared/data, or set FMHAMIL_DATA or pass the folder explicitly.")
+    return None
