@@ -10,9 +10,9 @@ import numpy as np
 # %% auto #0
 __all__ = ['FmhamilError', 'MeshFileError', 'MeshFormatError', 'MeshError', 'EmptyMeshError', 'NonTriangleError',
            'NonFiniteError', 'FaceIndexError', 'DegenerateFaceError', 'DuplicateVertexError', 'UnreferencedVertexError',
-           'NonManifoldError', 'ShapeError', 'ConvergenceError', 'DataNotFoundError', 'as_vertex_array']
+           'NonManifoldError', 'ShapeError', 'ConvergenceError', 'DataNotFoundError', 'OptionError', 'as_vertex_array']
 
-# %% ../nbs/00_errors.ipynb #ab6d04bb
+# %% ../nbs/00_errors.ipynb #c7df254a
 class FmhamilError(Exception):
     "Base class of every error fmhamil raises on purpose."
 
@@ -57,6 +57,9 @@ class ConvergenceError(FmhamilError, RuntimeError):
 
 class DataNotFoundError(FmhamilError, FileNotFoundError):
     "A dataset folder or one of its files is missing."
+
+class OptionError(FmhamilError, ValueError):
+    "An argument has a value fmhamil does not accept (unknown name, out-of-range number)."
 
 # %% ../nbs/00_errors.ipynb #6764134f
 def as_vertex_array(x, n:int, name:str="array", ndim:int|None=None, finite:bool=True) -> np.ndarray:

@@ -12,7 +12,12 @@ import numpy as np
 from .errors import (EmptyMeshError, FaceIndexError, NonFiniteError, NonTriangleError, ShapeError)
 
 # %% auto #0
-__all__ = ['TriMesh', 'icosphere', 'torus', 'find_data_dir']
+__all__ = ['TriMesh', 'icosphere', 'torus', 'find_data_dir', 'face_areas', 'face_normals', 'vertex_normals', 'edges',
+           'edge_lengths', 'euler_characteristic', 'total_area', 'adjacency_matrix', 'connected_components',
+           'boundary_edges', 'boundary_loops', 'area_centroid', 'normalize_unit_area', 'denormalize',
+           'degenerate_faces', 'duplicate_vertex_groups', 'unreferenced_vertices', 'nonmanifold_edges',
+           'inconsistent_edges', 'MeshReport', 'mesh_report', 'check_mesh', 'CleanReport', 'clean', 'largest_component',
+           'triangulate', 'load_mesh', 'save_mesh']
 
 # %% ../nbs/00_mesh.ipynb #d9629572
 class TriMesh:
@@ -127,3 +132,756 @@ def find_data_dir(path=None, required:bool|None=None) -> Path|None:
         raise DataNotFoundError(f"no reference-data folder found (looked at {[str(c) for c in cands[:4]]}...); "
                                 "put the meshes in ../shared/data, or set FMHAMIL_DATA or pass the folder explicitly.")
     return None
+
+# %% ../nbs/00_mesh.ipynb #d5e6813a
+import re
+import warnings
+from dataclasses import dataclass
+
+import scipy.sparse as sp
+from scipy.sparse import csgraph
+
+from .errors import (FmhamilError, MeshError, MeshFileError, MeshFormatError, DegenerateFaceError,
+                            DuplicateVertexError, UnreferencedVertexError, NonManifoldError)
+
+# %% ../nbs/00_mesh.ipynb #1fc35e16
+def _half_edges(F:np.ndarray) -> np.ndarray:
+    "The 3m directed half-edges (i, j) of faces `F` (m, 3); row h belongs to face h % m."
+    return np.concatenate([F[:, [0, 1]], F[:, [1, 2]], F[:, [2, 0]]])
+
+def _edge_table(F:np.ndarray, n:int):
+    "Half-edges H (3m, 2), unique undirected edges E (E, 2) with E[:,0] <= E[:,1], and the edge index of each half-edge (3m,)."
+    H = _half_edges(F)
+    key = np.minimum(H[:, 0], H[:, 1]) * n + np.maximum(H[:, 0], H[:, 1])   # one int64 per undirected edge
+    uk, inv = np.unique(key, return_inverse=True)
+    return H, np.stack([uk // n, uk % n], 1), inv.reshape(-1)
+
+def _area_vectors(V:np.ndarray, F:np.ndarray) -> np.ndarray:
+    "(x_j - x_i) × (x_k - x_i) for each face: twice the area times the unit normal, (m, 3)."
+    X = V[F]
+    return np.cross(X[:, 1] - X[:, 0], X[:, 2] - X[:, 0])
+
+def face_areas(mesh:TriMesh) -> np.ndarray:
+    "Triangle areas $a_f$, shape (m,)."
+    return 0.5 * np.linalg.norm(_area_vectors(mesh.vertices, mesh.faces), axis=1)
+
+def face_normals(mesh:TriMesh) -> np.ndarray:
+    "Unit face normals (m, 3), right-hand rule on the corner order; zero rows for zero-area faces."
+    N = _area_vectors(mesh.vertices, mesh.faces)
+    l = np.linalg.norm(N, axis=1, keepdims=True)
+    return np.divide(N, l, out=np.zeros_like(N), where=l > 0)
+
+def vertex_normals(mesh:TriMesh) -> np.ndarray:
+    "Area-weighted unit vertex normals (n, 3); zero rows for vertices in no face (or whose faces cancel)."
+    N = _area_vectors(mesh.vertices, mesh.faces)            # |N| = 2 a_f: the area weighting comes for free
+    idx = mesh.faces.ravel()                                 # corner c of face f sits at 3f + c
+    S = np.stack([np.bincount(idx, weights=np.repeat(N[:, c], 3), minlength=mesh.n_vertices) for c in range(3)], 1)
+    l = np.linalg.norm(S, axis=1, keepdims=True)
+    return np.divide(S, l, out=np.zeros_like(S), where=l > 0)
+
+def edges(mesh:TriMesh) -> np.ndarray:
+    "Unique undirected edges (E, 2), int64, rows (i, j) with i < j (i == j only from faces repeating a vertex), sorted."
+    return _edge_table(mesh.faces, mesh.n_vertices)[1]
+
+def edge_lengths(mesh:TriMesh, E:np.ndarray|None=None) -> np.ndarray:
+    "Lengths (E,) of the edges `E` (default `edges(mesh)`)."
+    E = edges(mesh) if E is None else np.asarray(E)
+    return np.linalg.norm(mesh.vertices[E[:, 1]] - mesh.vertices[E[:, 0]], axis=1)
+
+def euler_characteristic(mesh:TriMesh) -> int:
+    "χ = V - E + F (every vertex counts, so an unreferenced vertex adds 1)."
+    return int(mesh.n_vertices - len(edges(mesh)) + mesh.n_faces)
+
+def total_area(mesh:TriMesh) -> float:
+    "Surface area Σ_f a_f."
+    return float(face_areas(mesh).sum())
+
+# %% ../nbs/00_mesh.ipynb #72b02251
+def _relabel_by_first(labels:np.ndarray) -> np.ndarray:
+    "Renumber integer labels so that label 0 is the one of element 0, label 1 the next new one, ..."
+    _, first, inv = np.unique(labels, return_index=True, return_inverse=True)
+    rank = np.empty(len(first), np.int64); rank[np.argsort(first)] = np.arange(len(first))
+    return rank[inv.reshape(-1)]
+
+def adjacency_matrix(mesh:TriMesh) -> sp.csr_matrix:
+    "Symmetric (n, n) 0/1 vertex adjacency of the mesh edges, CSR."
+    E = edges(mesh); n = mesh.n_vertices
+    A = sp.coo_matrix((np.ones(2 * len(E)), (E.T.ravel(), E[:, ::-1].T.ravel())), shape=(n, n)).tocsr()
+    A.data[:] = 1.0                                           # an edge listed twice is still one edge
+    return A
+
+def connected_components(mesh:TriMesh) -> tuple[int, np.ndarray]:
+    "Number of connected components and a label per vertex (n,) int64, numbered by lowest vertex."
+    k, lab = csgraph.connected_components(adjacency_matrix(mesh), directed=False)
+    return int(k), _relabel_by_first(lab)
+
+# %% ../nbs/00_mesh.ipynb #018c6126
+def boundary_edges(mesh:TriMesh) -> np.ndarray:
+    "Directed boundary half-edges (b, 2): edges used by exactly one face, oriented as in that face."
+    H, E, inv = _edge_table(mesh.faces, mesh.n_vertices)
+    return H[np.bincount(inv, minlength=len(E))[inv] == 1]
+
+def _boundary_graph(mesh:TriMesh):
+    "Boundary half-edges, the directed (n, n) boundary graph and the weak-component label of each vertex."
+    B = boundary_edges(mesh); n = mesh.n_vertices
+    G = sp.csr_matrix((np.ones(len(B)), (B[:, 0], B[:, 1])), shape=(n, n))
+    _, lab = csgraph.connected_components(G, directed=True, connection="weak")
+    return B, G, lab
+
+def _n_boundary_loops(mesh:TriMesh) -> int:
+    "Number of connected pieces of the boundary (defined even when `boundary_loops` refuses: bow-ties)."
+    B, _, lab = _boundary_graph(mesh)
+    return int(np.unique(lab[B[:, 0]]).size) if len(B) else 0
+
+def boundary_loops(mesh:TriMesh) -> list[np.ndarray]:
+    "Closed boundary loops, each an int64 array of vertices in order (first = lowest), sorted by first vertex; [] if closed."
+    B, G, lab = _boundary_graph(mesh)
+    if len(B) == 0: return []
+    n = mesh.n_vertices
+    out_deg, in_deg = np.bincount(B[:, 0], minlength=n), np.bincount(B[:, 1], minlength=n)
+    bad = np.flatnonzero((out_deg != in_deg) | (out_deg > 1))
+    if bad.size:
+        raise NonManifoldError(f"the boundary is not a set of simple loops: {bad.size} vertices (first: {bad[:5].tolist()}) "
+                               "have several boundary edges (a bow-tie) or inconsistently oriented faces beside them; "
+                               "fmhamil.mesh.clean(mesh) fixes orientation, bow-ties need a repair in MeshLab.")
+    bv = np.unique(B[:, 0])                                   # ascending, so the first vertex met per loop is its lowest
+    _, first = np.unique(lab[bv], return_index=True)
+    starts = np.sort(bv[first])
+    return [csgraph.depth_first_order(G, s, directed=True, return_predecessors=False).astype(np.int64) for s in starts]
+
+# %% ../nbs/00_mesh.ipynb #31741a3c
+def area_centroid(mesh:TriMesh) -> np.ndarray:
+    "Area-weighted centroid of the surface (3,): Σ_f a_f · (centroid of f) / Σ_f a_f."
+    a = face_areas(mesh)
+    if not a.sum() > 0:
+        raise DegenerateFaceError("the mesh has zero total area, so it has no centroid or scale; "
+                                  "check the coordinates (all vertices coincide or lie on a line?).")
+    return (a[:, None] * mesh.vertices[mesh.faces].mean(1)).sum(0) / a.sum()
+
+def normalize_unit_area(mesh:TriMesh) -> tuple[TriMesh, np.ndarray, float]:
+    "`(new_mesh, center (3,), scale)` with new vertices `(V - center) * scale`, total area 1, area centroid 0."
+    c = area_centroid(mesh)
+    s = 1.0 / np.sqrt(total_area(mesh))
+    return mesh.copy(vertices=(mesh.vertices - c) * s), c, float(s)
+
+def denormalize(x, center:np.ndarray, scale:float):
+    "Undo `normalize_unit_area` on a `TriMesh` or on points (k, 3): `x / scale + center`."
+    if isinstance(x, TriMesh): return x.copy(vertices=x.vertices / scale + center)
+    return np.asarray(x, dtype=np.float64) / scale + center
+
+# %% ../nbs/00_mesh.ipynb #539502f5
+def _first(a, k:int=5) -> list:
+    return np.asarray(a)[:k].tolist()
+
+def _duplicate_rep(V:np.ndarray, tol:float=0.0) -> np.ndarray:
+    "For each vertex the lowest index at the same position (within `tol`, chained), (n,) int64."
+    n = V.shape[0]
+    if tol <= 0:
+        _, first, inv = np.unique(V + 0.0, axis=0, return_index=True, return_inverse=True)   # first occurrence = lowest index
+        return first[inv.reshape(-1)].astype(np.int64)
+    from scipy.spatial import cKDTree
+    pairs = cKDTree(V).query_pairs(tol, output_type="ndarray")
+    G = sp.coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(n, n))
+    _, lab = csgraph.connected_components(G, directed=False)
+    low = np.full(lab.max() + 1, n); np.minimum.at(low, lab, np.arange(n))
+    return low[lab].astype(np.int64)
+
+def _degenerate(V:np.ndarray, F:np.ndarray, rtol:float=1e-12) -> np.ndarray:
+    "Faces (indices) that repeat a vertex or have area <= rtol * mean face area."
+    a = 0.5 * np.linalg.norm(_area_vectors(V, F), axis=1)
+    rep = (F[:, 0] == F[:, 1]) | (F[:, 1] == F[:, 2]) | (F[:, 2] == F[:, 0])
+    return np.flatnonzero(rep | (a <= rtol * a.mean()))
+
+def _duplicate_faces(F:np.ndarray) -> np.ndarray:
+    "Faces (indices) with the same vertex set as an earlier face, whatever their orientation."
+    _, first, inv = np.unique(np.sort(F, 1), axis=0, return_index=True, return_inverse=True)
+    return np.flatnonzero(first[inv.reshape(-1)] != np.arange(F.shape[0]))
+
+def degenerate_faces(mesh:TriMesh, rtol:float=1e-12) -> np.ndarray:
+    "Indices of faces that repeat a vertex or have area <= `rtol` × mean face area."
+    return _degenerate(mesh.vertices, mesh.faces, rtol)
+
+def duplicate_vertex_groups(mesh:TriMesh, tol:float=0.0) -> list[np.ndarray]:
+    "Groups (ascending index arrays, ordered by lowest index) of vertices at the same position (within `tol`)."
+    rep = _duplicate_rep(mesh.vertices, tol)
+    idx = np.flatnonzero(np.bincount(rep, minlength=mesh.n_vertices)[rep] > 1)
+    idx = idx[np.argsort(rep[idx], kind="stable")]
+    return np.split(idx, np.flatnonzero(np.diff(rep[idx])) + 1) if idx.size else []
+
+def unreferenced_vertices(mesh:TriMesh) -> np.ndarray:
+    "Indices of vertices that belong to no face."
+    used = np.zeros(mesh.n_vertices, bool); used[mesh.faces.ravel()] = True
+    return np.flatnonzero(~used)
+
+def _edge_use(F:np.ndarray, n:int):
+    "Edges (E, 2), faces per edge (E,), and whether each two-face edge is walked the same way by both faces (E,)."
+    H, E, inv = _edge_table(F, n)
+    cnt = np.bincount(inv, minlength=len(E))
+    fwd = np.bincount(inv, weights=H[:, 0] < H[:, 1], minlength=len(E))   # half-edges going i -> j with i < j
+    return E, cnt, (cnt == 2) & (fwd != 1)
+
+def nonmanifold_edges(mesh:TriMesh) -> np.ndarray:
+    "Edges (k, 2) shared by more than two faces."
+    E, cnt, _ = _edge_use(mesh.faces, mesh.n_vertices)
+    return E[cnt > 2]
+
+def inconsistent_edges(mesh:TriMesh) -> np.ndarray:
+    "Interior edges (k, 2) whose two faces traverse them in the same direction (orientation flips there)."
+    E, _, same = _edge_use(mesh.faces, mesh.n_vertices)
+    return E[same]
+
+# %% ../nbs/00_mesh.ipynb #ef53d080
+@dataclass(eq=False)
+class MeshReport:
+    "What `mesh_report` found. Index arrays refer to the mesh as given."
+    name: str|None
+    n_vertices: int
+    n_faces: int
+    n_edges: int
+    n_components: int
+    n_boundary_loops: int
+    euler_characteristic: int
+    total_area: float
+    degenerate_faces: np.ndarray
+    duplicate_vertex_groups: list
+    unreferenced_vertices: np.ndarray
+    duplicate_faces: np.ndarray
+    nonmanifold_edges: np.ndarray
+    inconsistent_edges: np.ndarray
+
+    @property
+    def n_duplicate_vertices(self) -> int:
+        "Vertices that repeat the position of a lower-index vertex (those `clean` merges away)."
+        return int(sum(len(g) - 1 for g in self.duplicate_vertex_groups))
+
+    @property
+    def is_valid(self) -> bool:
+        "No defect (several components and boundaries are allowed)."
+        return not (self.degenerate_faces.size or self.duplicate_vertex_groups or self.unreferenced_vertices.size
+                    or self.duplicate_faces.size or self.nonmanifold_edges.size or self.inconsistent_edges.size)
+
+    @property
+    def genus(self) -> int|None:
+        "Genus from χ = 2 - 2g - b, for a valid mesh with one component (else None)."
+        if not self.is_valid or self.n_components != 1: return None
+        return (2 - self.euler_characteristic - self.n_boundary_loops) // 2
+
+    def _defects(self) -> list[str]:
+        out = []
+        if self.degenerate_faces.size: out.append(f"{self.degenerate_faces.size} degenerate faces (first: {_first(self.degenerate_faces)})")
+        if self.duplicate_vertex_groups:
+            out.append(f"{self.n_duplicate_vertices} duplicate vertices in {len(self.duplicate_vertex_groups)} groups "
+                       f"(first: {[g.tolist() for g in self.duplicate_vertex_groups[:3]]})")
+        if self.unreferenced_vertices.size: out.append(f"{self.unreferenced_vertices.size} unreferenced vertices (first: {_first(self.unreferenced_vertices)})")
+        if self.duplicate_faces.size: out.append(f"{self.duplicate_faces.size} duplicate faces (first: {_first(self.duplicate_faces)})")
+        if self.nonmanifold_edges.size: out.append(f"{len(self.nonmanifold_edges)} non-manifold edges (first: {_first(self.nonmanifold_edges, 3)})")
+        if self.inconsistent_edges.size: out.append(f"{len(self.inconsistent_edges)} inconsistently oriented edges (first: {_first(self.inconsistent_edges, 3)})")
+        return out
+
+    def __str__(self):
+        g = self.genus
+        lines = [f"mesh{' ' + repr(self.name) if self.name else ''}: {self.n_vertices} vertices, {self.n_faces} faces, {self.n_edges} edges, area {self.total_area:.6g}",
+                 f"  {self.n_components} component(s), {self.n_boundary_loops} boundary loop(s), Euler characteristic {self.euler_characteristic}"
+                 + (f", genus {g}" if g is not None else "")]
+        d = self._defects()
+        lines += ["  defects:"] + [f"    {s}" for s in d] if d else ["  no defects"]
+        return "\n".join(lines)
+
+def mesh_report(mesh:TriMesh, tol:float=0.0) -> MeshReport:
+    "Counts and defects of `mesh` (duplicate vertices: exactly coincident, or within `tol`)."
+    E, cnt, same = _edge_use(mesh.faces, mesh.n_vertices)
+    return MeshReport(name=mesh.name, n_vertices=mesh.n_vertices, n_faces=mesh.n_faces, n_edges=len(E),
+                      n_components=connected_components(mesh)[0], n_boundary_loops=_n_boundary_loops(mesh),
+                      euler_characteristic=int(mesh.n_vertices - len(E) + mesh.n_faces), total_area=total_area(mesh),
+                      degenerate_faces=degenerate_faces(mesh), duplicate_vertex_groups=duplicate_vertex_groups(mesh, tol),
+                      unreferenced_vertices=unreferenced_vertices(mesh), duplicate_faces=_duplicate_faces(mesh.faces),
+                      nonmanifold_edges=E[cnt > 2], inconsistent_edges=E[same])
+
+# %% ../nbs/00_mesh.ipynb #c34b7e90
+_REPAIR = " Call fmhamil.mesh.clean(mesh) to repair it."
+
+def check_mesh(mesh:TriMesh, allow_boundary:bool=True, allow_components:bool=True, allow_misoriented:bool=True) -> MeshReport:
+    "Raise the specific `MeshError` for the first defect found (see `mesh_report`); return the report if there is none."
+    r = mesh_report(mesh)
+    if r.degenerate_faces.size:
+        raise DegenerateFaceError(f"{r.degenerate_faces.size} faces are degenerate (zero area or a repeated vertex; first: "
+                                  f"{_first(r.degenerate_faces)}); their cotangent weights are undefined." + _REPAIR)
+    if r.duplicate_vertex_groups:
+        raise DuplicateVertexError(f"{r.n_duplicate_vertices} vertices repeat the position of another vertex ({len(r.duplicate_vertex_groups)} groups, "
+                                   f"first: {[g.tolist() for g in r.duplicate_vertex_groups[:3]]}); the surface is cut open there." + _REPAIR)
+    if r.unreferenced_vertices.size:
+        raise UnreferencedVertexError(f"{r.unreferenced_vertices.size} vertices belong to no face (first: {_first(r.unreferenced_vertices)}); "
+                                      "they would get zero mass and make the mass matrix singular." + _REPAIR)
+    if r.duplicate_faces.size:
+        raise NonManifoldError(f"{r.duplicate_faces.size} faces repeat an earlier face (first: {_first(r.duplicate_faces)}), "
+                               "so their edges carry more than two faces." + _REPAIR)
+    if r.nonmanifold_edges.size:
+        raise NonManifoldError(f"{len(r.nonmanifold_edges)} edges are shared by more than two faces (first: {_first(r.nonmanifold_edges, 3)}); "
+                               "fmhamil.mesh.clean cannot repair that: fix it in MeshLab (Filters > Cleaning and Repairing > "
+                               "Repair non Manifold Edges) and reload.")
+    if r.inconsistent_edges.size:
+        msg = (f"{len(r.inconsistent_edges)} edges are walked in the same direction by both of their faces "
+               f"(first: {_first(r.inconsistent_edges, 3)}): the faces are not consistently oriented.")
+        if not allow_misoriented: raise NonManifoldError(msg + _REPAIR)
+        warnings.warn(f"{mesh.name or 'mesh'}: {msg} W, A and K do not depend on orientation, but normals flip there; "
+                      "fmhamil.mesh.clean(mesh) reorients the faces without touching the vertices.", stacklevel=2)
+    if not allow_boundary and r.n_boundary_loops:
+        raise MeshError(f"the mesh has {r.n_boundary_loops} boundary loop(s); pass allow_boundary=True to accept it "
+                        "(operators then satisfy Neumann conditions there) or close the holes in MeshLab.")
+    if not allow_components and r.n_components > 1:
+        raise MeshError(f"the mesh has {r.n_components} connected components; pass allow_components=True to accept it "
+                        "(one zero eigenvalue per component) or keep one with fmhamil.mesh.largest_component(mesh).")
+    return r
+
+# %% ../nbs/00_mesh.ipynb #7226f2bd
+@dataclass(eq=False)
+class CleanReport:
+    "What `clean` changed. Vertex/face indices refer to the input mesh unless noted."
+    merged_vertices: np.ndarray               # old vertices merged into a lower-index duplicate
+    removed_degenerate_faces: np.ndarray
+    removed_duplicate_faces: np.ndarray
+    removed_unreferenced_vertices: np.ndarray # old vertices that no kept face uses (and were not merged)
+    flipped_faces: np.ndarray                 # indices into the NEW faces whose orientation was reversed
+    kept_faces: np.ndarray                    # old index of each new face
+
+    @property
+    def changed(self) -> bool:
+        return bool(self.merged_vertices.size or self.removed_degenerate_faces.size or self.removed_duplicate_faces.size
+                    or self.removed_unreferenced_vertices.size or self.flipped_faces.size)
+
+    def __str__(self):
+        parts = [(self.merged_vertices, "duplicate vertices merged"), (self.removed_degenerate_faces, "degenerate faces removed"),
+                 (self.removed_duplicate_faces, "duplicate faces removed"),
+                 (self.removed_unreferenced_vertices, "unreferenced vertices removed"), (self.flipped_faces, "faces reoriented")]
+        out = [f"  {a.size} {what} (first: {_first(a)})" for a, what in parts if a.size]
+        return "clean:\n" + "\n".join(out) if out else "clean: nothing to repair"
+
+def _coherent_flips(F:np.ndarray, n:int) -> np.ndarray:
+    "Faces to reverse (m,) bool so that every interior edge is walked both ways; raises NonManifoldError if non-orientable."
+    m = F.shape[0]
+    H, E, inv = _edge_table(F, n)
+    cnt = np.bincount(inv, minlength=len(E))
+    order = np.argsort(inv, kind="stable"); st = np.cumsum(cnt) - cnt
+    two = np.flatnonzero(cnt == 2)
+    h1, h2 = order[st[two]], order[st[two] + 1]
+    f, g = h1 % m, h2 % m
+    same = H[h1, 0] == H[h2, 0]                                # same direction: exactly one of f, g must be reversed
+    a = np.r_[f, f + m]; b = np.r_[np.where(same, g + m, g), np.where(same, g, g + m)]   # node f + m is "f reversed"
+    G = sp.coo_matrix((np.ones(a.size), (a, b)), shape=(2 * m, 2 * m))
+    lab = _relabel_by_first(csgraph.connected_components(G, directed=False)[1])
+    bad = np.flatnonzero(lab[:m] == lab[m:])
+    if bad.size:
+        raise NonManifoldError(f"{bad.size} faces (first: {_first(bad)}) lie on a non-orientable surface (like a Möbius strip): "
+                               "no choice of face orientations is consistent, and fmhamil needs an orientable surface.")
+    size = np.bincount(lab[:m], minlength=lab.max() + 1)       # faces kept as is if that state is chosen
+    keep, flip = lab[:m], lab[m:]
+    return (size[flip] > size[keep]) | ((size[flip] == size[keep]) & (flip < keep))   # ties: the lowest face keeps its orientation
+
+def clean(mesh:TriMesh, merge_tol:float=0.0, reorient:bool=True) -> tuple[TriMesh, np.ndarray, CleanReport]:
+    "Repair `mesh`: `(new_mesh, old_to_new (n_old,) int64, CleanReport)`; raises NonManifoldError if non-manifold edges remain."
+    V, F, n = mesh.vertices, mesh.faces, mesh.n_vertices
+    rep = _duplicate_rep(V, merge_tol)
+    F1 = rep[F]
+    alive = np.ones(F.shape[0], bool)
+    deg = _degenerate(V, F1); alive[deg] = False
+    dup = np.flatnonzero(alive)[_duplicate_faces(F1[alive])]; alive[dup] = False
+    kept = np.flatnonzero(alive)
+    if kept.size == 0:
+        raise EmptyMeshError(f"all {F.shape[0]} faces are degenerate or duplicates; nothing is left of the mesh. Check the coordinates.")
+    F2 = F1[kept]
+    used = np.zeros(n, bool); used[F2.ravel()] = True
+    new_index = np.cumsum(used) - 1                            # order-preserving renumbering of the kept vertices
+    old_to_new = np.where(used[rep], new_index[rep], -1).astype(np.int64)
+    F3, V3 = new_index[F2], V[used]
+    E, cnt, _ = _edge_use(F3, V3.shape[0])
+    if (cnt > 2).any():
+        bad = np.flatnonzero(used)[E[cnt > 2]]                  # in the input's numbering
+        raise NonManifoldError(f"{bad.shape[0]} edges are shared by more than two faces (first, in the input's numbering: {_first(bad, 3)}); "
+                               "clean cannot repair non-manifold edges (splitting them changes the topology and vertex count). "
+                               "Repair them in MeshLab (Filters > Cleaning and Repairing > Repair non Manifold Edges) and reload.")
+    flipped = np.zeros(0, np.int64)
+    if reorient:
+        fl = _coherent_flips(F3, V3.shape[0])
+        F3[fl] = F3[fl][:, [0, 2, 1]]
+        flipped = np.flatnonzero(fl)
+    new = TriMesh(V3, F3, name=mesh.name)
+    ar = np.arange(n)
+    return new, old_to_new, CleanReport(merged_vertices=np.flatnonzero(rep != ar), removed_degenerate_faces=deg,
+                                        removed_duplicate_faces=dup, removed_unreferenced_vertices=np.flatnonzero(~used & (rep == ar)),
+                                        flipped_faces=flipped, kept_faces=kept)
+
+def largest_component(mesh:TriMesh) -> tuple[TriMesh, np.ndarray]:
+    "The connected component with the most faces (ties: lowest label), and old_to_new (n,) with -1 for dropped vertices."
+    _, lab = connected_components(mesh)
+    flab = lab[mesh.faces[:, 0]]
+    keepf = flab == np.argmax(np.bincount(flab))
+    used = np.zeros(mesh.n_vertices, bool); used[mesh.faces[keepf].ravel()] = True
+    new_index = np.where(used, np.cumsum(used) - 1, -1)
+    return TriMesh(mesh.vertices[used], new_index[mesh.faces[keepf]], name=mesh.name), new_index.astype(np.int64)
+
+# %% ../nbs/00_mesh.ipynb #a870ed82
+class _Corrupt(Exception):
+    "Internal: the file content cannot be parsed (turned into MeshFormatError with the path)."
+
+def _lines_table(data:bytes):
+    """All whitespace-separated tokens of `data` as float64 (T,), and for each non-empty line the index of its
+    first token and its token count (L,). One vectorised pass: a token starts at a non-space byte after a space."""
+    b = np.frombuffer(data, np.uint8)
+    if b.size == 0: return np.zeros(0), np.zeros(0, np.int64), np.zeros(0, np.int64)
+    ws = (b == 32) | ((b >= 9) & (b <= 13))                   # exactly the bytes that bytes.split() splits on
+    st = ~ws; st[1:] &= ws[:-1]
+    line = np.cumsum(b == 10)
+    cnt = np.bincount(line[st], minlength=line[-1] + 1)
+    cnt = cnt[cnt > 0]
+    try: tok = np.array(data.split(), dtype=np.float64)
+    except ValueError as e: raise _Corrupt(f"non-numeric content ({e})") from None
+    return tok, np.cumsum(cnt) - cnt, cnt
+
+def _ragged_take(a:np.ndarray, first:np.ndarray, k:np.ndarray) -> np.ndarray:
+    "Concatenation of a[first_f : first_f + k_f] over f."
+    r = np.arange(k.sum()) - np.repeat(np.cumsum(k) - k, k)
+    return a[np.repeat(first, k) + r]
+
+def _as_index(x:np.ndarray, what:str="face index") -> np.ndarray:
+    "Float tokens that must be integers, as int64."
+    if not (np.isfinite(x) & (x == np.round(x))).all():
+        bad = x[~(np.isfinite(x) & (x == np.round(x)))]
+        raise _Corrupt(f"a {what} is not an integer ({bad[0]!r})")
+    return x.astype(np.int64)
+
+def _fan(idx:np.ndarray, k:np.ndarray) -> np.ndarray:
+    "Fan-triangulate ragged polygons (polygon f = idx[o_f : o_f + k_f]) into (Σ(k-2), 3), polygons kept in order."
+    if (k < 3).any():
+        f = int(np.flatnonzero(k < 3)[0])
+        raise _Corrupt(f"face {f} has {int(k[f])} corners; a face needs at least 3")
+    o = np.cumsum(k) - k; t = k - 2
+    f = np.repeat(np.arange(k.size), t)                        # owner polygon of each triangle
+    r = np.arange(t.sum()) - np.repeat(np.cumsum(t) - t, t) + 1
+    return np.stack([idx[o[f]], idx[o[f] + r], idx[o[f] + r + 1]], 1)
+
+def triangulate(faces) -> np.ndarray:
+    "Fan-triangulate polygons: an (m, k) array or a list of index sequences -> (T, 3) int64 triangles, in face order."
+    if isinstance(faces, np.ndarray) and faces.ndim == 2:
+        k = np.full(faces.shape[0], faces.shape[1]); idx = faces.ravel()
+    else:
+        faces = [np.asarray(p).ravel() for p in faces]
+        k = np.array([p.size for p in faces], np.int64); idx = np.concatenate(faces) if faces else np.zeros(0)
+    try: return _fan(np.asarray(idx, dtype=np.int64), k)
+    except _Corrupt as e: raise FaceIndexError(f"cannot triangulate: {e}.") from None
+
+# %% ../nbs/00_mesh.ipynb #bf40c62a
+def _strip_comments(data:bytes) -> bytes:
+    return re.sub(rb"#[^\n]*", b"", data)
+
+def _parse_off(data:bytes):
+    "(V (n,3), polygon indices flat, polygon sizes (m,)) from OFF bytes."
+    data = _strip_comments(data)
+    m = re.match(rb"(?i)\s*([A-Z]*OFF)\b[ \t]*(\S*)", data)
+    if m is None:
+        if re.match(rb"\s*[-+.\d]", data) is None:
+            raise _Corrupt(f"no OFF header (file starts with {data.lstrip()[:20]!r})")
+    else:
+        if m.group(2).upper() == b"BINARY": raise _Corrupt("binary OFF is not supported; convert it to ASCII OFF or PLY")
+        if m.group(1).upper() not in (b"OFF", b"COFF", b"NOFF", b"CNOFF", b"STOFF", b"STCOFF", b"STNOFF", b"STCNOFF"):
+            raise _Corrupt(f"unsupported OFF variant {m.group(1).decode()!r} (only 3-D OFF)")
+        data = data[:m.start(1)] + b" " * len(m.group(1)) + data[m.end(1):]   # keep the line structure
+    tok, st, cnt = _lines_table(data)
+    if st.size == 0 or cnt[0] < 2: raise _Corrupt("missing the 'n_vertices n_faces n_edges' line")
+    nv, nf = _as_index(tok[st[0]:st[0] + 2], "count")
+    if len(st) < 1 + nv + nf:
+        raise _Corrupt(f"the header declares {nv} vertices and {nf} faces but the file has only {len(st) - 1} data lines (truncated?)")
+    if len(st) > 1 + nv + nf:
+        raise _Corrupt(f"the header declares {nv} vertices and {nf} faces but the file has {len(st) - 1} data lines")
+    vs, vc = st[1:1 + nv], cnt[1:1 + nv]
+    if (vc < 3).any(): raise _Corrupt(f"vertex line {int(np.flatnonzero(vc < 3)[0])} has fewer than 3 coordinates")
+    V = tok[vs[:, None] + np.arange(3)]
+    fs, fc = st[1 + nv:], cnt[1 + nv:]
+    k = _as_index(tok[fs], "face size")
+    if (k + 1 > fc).any(): raise _Corrupt(f"face {int(np.flatnonzero(k + 1 > fc)[0])} lists fewer indices than its size")
+    return V, _as_index(_ragged_take(tok, fs + 1, k)), k
+
+# %% ../nbs/00_mesh.ipynb #5c4f56b2
+def _parse_obj(data:bytes):
+    "(V (n,3), polygon indices flat, polygon sizes (m,)) from OBJ bytes."
+    data = _strip_comments(data).replace(b"\\\r\n", b" ").replace(b"\\\n", b" ")   # line continuations
+    data = re.sub(rb"(?m)^[ \t]+", b"", data)
+    b = np.frombuffer(data + b"\n\n", np.uint8)
+    ls = np.r_[0, np.flatnonzero(b[:-2] == 10) + 1]            # line starts
+    sep = (b[ls + 1] == 32) | (b[ls + 1] == 9)
+    isv, isf = (b[ls] == ord("v")) & sep, (b[ls] == ord("f")) & sep
+    vt, vst, vc = _lines_table(b"\n".join(re.findall(rb"(?m)^v[ \t]+([^\n]*)", data)))
+    if vc.size != isv.sum(): raise _Corrupt("empty 'v' line")
+    if (vc < 3).any(): raise _Corrupt(f"vertex {int(np.flatnonzero(vc < 3)[0]) + 1} has fewer than 3 coordinates")
+    V = vt[vst[:, None] + np.arange(3)]
+    fl = re.sub(rb"/[^ \t\r\n]*", b"", b"\n".join(re.findall(rb"(?m)^f[ \t]+([^\n]*)", data)))
+    ft, fst, k = _lines_table(fl)
+    if k.size != isf.sum(): raise _Corrupt("empty 'f' line")
+    idx = _as_index(ft)
+    n_before = np.repeat(np.cumsum(isv)[isf], k)               # vertices defined before each face (relative indices)
+    if (idx == 0).any(): raise _Corrupt("a face index is 0; OBJ indices start at 1")
+    return V, np.where(idx > 0, idx - 1, n_before + idx), k
+
+# %% ../nbs/00_mesh.ipynb #786f0224
+_PLY_TYPES = {"char": "i1", "int8": "i1", "uchar": "u1", "uint8": "u1", "short": "i2", "int16": "i2",
+              "ushort": "u2", "uint16": "u2", "int": "i4", "int32": "i4", "uint": "u4", "uint32": "u4",
+              "float": "f4", "float32": "f4", "double": "f8", "float64": "f8"}
+
+def _ply_header(data:bytes):
+    "(format, [(element, count, [(property, type, list item type or None)])], byte offset of the body)."
+    if not data.startswith(b"ply"): raise _Corrupt("does not start with 'ply'")
+    end = re.search(rb"end_header[ \t]*\r?\n", data)
+    if end is None: raise _Corrupt("no 'end_header' line")
+    fmt, elements = None, []
+    def typ(t):
+        if t not in _PLY_TYPES: raise _Corrupt(f"unknown property type {t!r}")
+        return _PLY_TYPES[t]
+    for ln in data[:end.start()].decode("latin-1").splitlines()[1:]:   # header lines, a handful
+        w = ln.split()
+        if not w or w[0] in ("comment", "obj_info"): continue
+        if w[0] == "format" and len(w) >= 2: fmt = w[1]
+        elif w[0] == "element" and len(w) == 3: elements.append((w[1], int(w[2]), []))
+        elif w[0] == "property" and elements and len(w) == 5 and w[1] == "list": elements[-1][2].append((w[4], typ(w[2]), typ(w[3])))
+        elif w[0] == "property" and elements and len(w) == 3: elements[-1][2].append((w[2], typ(w[1]), None))
+        else: raise _Corrupt(f"bad header line {ln!r}")
+    if fmt not in ("ascii", "binary_little_endian", "binary_big_endian"): raise _Corrupt(f"unknown PLY format {fmt!r}")
+    return fmt, elements, end.end()
+
+def _gather(b:np.ndarray, pos:np.ndarray, dt:np.dtype) -> np.ndarray:
+    "Values of dtype `dt` stored at byte offsets `pos` of the byte array `b` (unaligned reads)."
+    return b[pos[:, None] + np.arange(dt.itemsize)].copy().view(dt).ravel()
+
+def _ply_list_walk(b:np.ndarray, off:int, count:int, P:int, ct:np.dtype, it:np.dtype, Q:int):
+    "Start offsets and list lengths of `count` records [P bytes][k:ct][k × it][Q bytes] from byte `off`, and the end offset."
+    N, cs, s = b.size, ct.itemsize, it.itemsize
+    if count == 0: return np.zeros(0, np.int64), np.zeros(0, np.int64), off
+    if off + P + cs > N: raise _Corrupt("the file ends inside the face list")
+    k0 = int(_gather(b, np.array([off + P]), ct)[0]); rec = P + cs + k0 * s + Q
+    starts = off + rec * np.arange(count)
+    if k0 >= 0 and starts[-1] + rec <= N:                     # fast path: all lists as long as the first
+        k = _gather(b, starts + P, ct).astype(np.int64)
+        if (k == k0).all(): return starts, k, int(starts[-1] + rec)
+    p = np.arange(off, N - P - cs + 1)                         # every byte could start a record ...
+    k = _gather(b, p + P, ct).astype(np.int64)
+    nxt = p + P + cs + k * s + Q
+    sink = N - off + 1
+    tgt = np.where((k >= 0) & (nxt <= N), nxt - off, sink)    # ... and points at the next one (or the sink)
+    G = sp.csr_matrix((np.ones(p.size), (p - off, tgt)), shape=(sink + 1, sink + 1))
+    chain = csgraph.breadth_first_order(G, 0, directed=True, return_predecessors=False)
+    if chain.size < count + 1 or chain[count] == sink or (chain[:count] >= p.size).any():
+        raise _Corrupt("the face list is shorter than the header declares (truncated file?)")
+    return off + chain[:count], k[chain[:count]], int(off + chain[count])
+
+def _parse_ply(data:bytes):
+    "(V (n,3), polygon indices flat, polygon sizes (m,)) from PLY bytes."
+    fmt, elements, body = _ply_header(data)
+    names = [e[0] for e in elements]
+    if "vertex" not in names or "face" not in names: raise _Corrupt(f"needs 'vertex' and 'face' elements, found {names}")
+    V = idx = k = None
+    for name, count, props in elements:
+        pn = [p[0] for p in props]
+        if name == "vertex" and not {"x", "y", "z"} <= set(pn): raise _Corrupt("the vertex element has no x, y, z")
+        if name == "vertex" and any(p[2] is not None for p in props): raise _Corrupt("list properties on vertices are not supported")
+        if name == "face":
+            li = [i for i, p in enumerate(props) if p[0] in ("vertex_indices", "vertex_index")]
+            if not li: raise _Corrupt("the face element has no 'vertex_indices' list")
+            if props[li[0]][2] is None: raise _Corrupt("'vertex_indices' must be a list property")
+    if fmt == "ascii":
+        tok, st, cnt = _lines_table(data[body:])
+        line = 0
+        for name, count, props in elements:
+            s, c = st[line:line + count], cnt[line:line + count]
+            if s.size < count: raise _Corrupt(f"the {name} element declares {count} lines but the file ends after {s.size}")
+            line += count
+            pn = [p[0] for p in props]
+            if name == "vertex":
+                if (c < len(props)).any(): raise _Corrupt("a vertex line has fewer values than the header declares")
+                V = tok[s[:, None] + np.array([pn.index("x"), pn.index("y"), pn.index("z")])]
+            elif name == "face":
+                li = next(i for i, p in enumerate(props) if p[0] in ("vertex_indices", "vertex_index"))
+                if any(p[2] is not None for p in props[:li]): raise _Corrupt("a list before 'vertex_indices' is not supported")
+                k = _as_index(tok[s + li], "face size")
+                if (c < li + 1 + k).any(): raise _Corrupt("a face line lists fewer indices than its size")
+                idx = _as_index(_ragged_take(tok, s + li + 1, k))
+        return V, idx, k
+    e = "<" if fmt == "binary_little_endian" else ">"
+    b = np.frombuffer(data, np.uint8); off = body
+    for name, count, props in elements:
+        lists = [i for i, p in enumerate(props) if p[2] is not None]
+        if len(lists) > 1: raise _Corrupt(f"element {name!r} has several list properties (not supported)")
+        if not lists:
+            dt = np.dtype([(p[0], e + p[1]) for p in props])
+            if off + count * dt.itemsize > b.size: raise _Corrupt(f"the file ends inside the {name} element (truncated?)")
+            if name == "vertex":
+                rec = np.frombuffer(data, dt, count, off)
+                V = np.stack([rec["x"], rec["y"], rec["z"]], 1).astype(np.float64)
+            off += count * dt.itemsize
+            continue
+        li = lists[0]
+        P = sum(np.dtype(p[1]).itemsize for p in props[:li]); Q = sum(np.dtype(p[1]).itemsize for p in props[li + 1:])
+        ct, it = np.dtype(e + props[li][1]), np.dtype(e + props[li][2])
+        starts, kk, off = _ply_list_walk(b, off, count, P, ct, it, Q)
+        if name == "face":
+            k = kk
+            if it.kind not in "iu": raise _Corrupt("face indices must be stored as integers")
+            r = np.arange(kk.sum()) - np.repeat(np.cumsum(kk) - kk, kk)   # position of each index in its list
+            idx = _gather(b, np.repeat(starts + P + ct.itemsize, kk) + r * it.itemsize, it).astype(np.int64)
+    return V, idx, k
+
+# %% ../nbs/00_mesh.ipynb #624894ec
+_STL_DTYPE = np.dtype([("normal", "<f4", (3,)), ("corners", "<f4", (3, 3)), ("attr", "<u2")])
+
+def _weld(corners:np.ndarray):
+    "Triangle soup (3t, 3) -> (V, F): exactly coincident corners merged, vertices in order of first appearance."
+    u, first, inv = np.unique(corners + 0.0, axis=0, return_index=True, return_inverse=True)   # + 0.0 turns -0.0 into 0.0
+    order = np.argsort(first)
+    rank = np.empty(order.size, np.int64); rank[order] = np.arange(order.size)
+    return u[order], rank[inv.reshape(-1)].reshape(-1, 3)
+
+def _parse_stl(data:bytes):
+    "(V (n,3), triangle indices flat, sizes (m,)) from binary or ASCII STL bytes."
+    if len(data) >= 84:
+        t = int.from_bytes(data[80:84], "little")
+        if len(data) == 84 + 50 * t:                               # binary: the size must match the triangle count exactly
+            C = np.frombuffer(data, _STL_DTYPE, t, 84)["corners"].reshape(-1, 3).astype(np.float64)
+            V, F = _weld(C) if t else (np.zeros((0, 3)), np.zeros((0, 3), np.int64))
+            return V, F.ravel(), np.full(t, 3)
+    if not data.lstrip()[:5].lower() == b"solid":
+        raise _Corrupt("neither binary STL (size does not match the triangle count) nor ASCII STL (no 'solid')")
+    xyz = re.findall(rb"vertex\s+(\S+)\s+(\S+)\s+(\S+)", data)
+    try: C = np.array(xyz, dtype=np.float64).reshape(-1, 3)
+    except ValueError as e: raise _Corrupt(f"non-numeric vertex ({e})") from None
+    if C.shape[0] != 3 * len(re.findall(rb"\bendfacet\b", data)):
+        raise _Corrupt(f"{C.shape[0]} vertices for {len(re.findall(rb'endfacet', data))} facets; each facet needs exactly 3")
+    if C.shape[0] == 0:
+        if b"endsolid" not in data: raise _Corrupt("an ASCII STL header but no facets and no 'endsolid' (truncated or binary with a bad size?)")
+        return np.zeros((0, 3)), np.zeros(0, np.int64), np.zeros(0, np.int64)
+    V, F = _weld(C)
+    return V, F.ravel(), np.full(F.shape[0], 3)
+
+# %% ../nbs/00_mesh.ipynb #e4b03668
+def _parse_mat(path:Path):
+    "(V (n,3), triangle indices flat (0-based), sizes (m,)) from a TOSCA-style .mat file."
+    import scipy.io
+    try: d = scipy.io.loadmat(str(path), simplify_cells=True)
+    except NotImplementedError: raise _Corrupt("MATLAB v7.3 (HDF5) files are not supported; re-save with save(..., '-v7')") from None
+    except Exception as e: raise _Corrupt(f"scipy.io.loadmat cannot read it ({type(e).__name__}: {e})") from None
+    if "surface" in d and isinstance(d["surface"], dict): s = d["surface"]
+    else:
+        structs = {k: v for k, v in d.items() if not k.startswith("__") and isinstance(v, dict)}
+        if len(structs) == 1: s = next(iter(structs.values()))
+        elif {"X", "Y", "Z", "TRIV"} <= set(d): s = d
+        else: raise _Corrupt(f"no struct named 'surface' and {len(structs)} structs ({sorted(structs)}); expected one TOSCA surface struct")
+    missing = {"X", "Y", "Z", "TRIV"} - set(s)
+    if missing: raise _Corrupt(f"the surface struct lacks the fields {sorted(missing)} (TOSCA format: X, Y, Z, TRIV)")
+    try:
+        X, Y, Z = (np.asarray(s[c], dtype=np.float64).ravel() for c in "XYZ")
+        T = np.asarray(s["TRIV"], dtype=np.float64)
+    except (TypeError, ValueError) as e: raise _Corrupt(f"X, Y, Z and TRIV must be numeric arrays ({e})") from None
+    if not X.size == Y.size == Z.size: raise _Corrupt(f"X, Y, Z have different lengths ({X.size}, {Y.size}, {Z.size})")
+    T = T.reshape(-1, 3) if T.ndim == 1 and T.size == 3 else T
+    if T.size and (T.ndim != 2 or T.shape[1] != 3): raise _Corrupt(f"TRIV must be an m×3 array, got shape {T.shape}")
+    T = _as_index(T.ravel())
+    if T.size and T.min() < 1:
+        raise FaceIndexError(f"TRIV contains index {T.min()}, but TOSCA faces are 1-based (1..n); "
+                             "if this file is 0-based, add 1 to TRIV before saving it.")
+    return np.stack([X, Y, Z], 1), T - 1, np.full(T.size // 3, 3)
+
+# %% ../nbs/00_mesh.ipynb #cd7fca16
+_READERS = {".off": _parse_off, ".obj": _parse_obj, ".ply": _parse_ply, ".stl": _parse_stl, ".mat": _parse_mat}
+
+def _mesh_path(path) -> tuple[Path, str]:
+    p = Path(path).expanduser()
+    ext = p.suffix.lower()
+    if ext not in _READERS:
+        raise MeshFormatError(f"unknown mesh file extension {p.suffix!r} ({str(p)!r}); "
+                              f"supported: {', '.join(_READERS)}. Convert the file (e.g. with MeshLab) to one of these.")
+    return p, ext
+
+def load_mesh(path, check:bool=True) -> TriMesh:
+    "Read a triangle mesh from .off/.obj/.ply/.stl/.mat, vertices in file order; polygons fan-triangulated (with a warning)."
+    p, ext = _mesh_path(path)
+    if not p.exists():
+        raise MeshFileError(f"mesh file not found: {str(p)!r} (working folder {str(Path.cwd())!r}); check the path and spelling.")
+    if p.is_dir(): raise MeshFileError(f"{str(p)!r} is a folder, not a mesh file; pass the path of a file inside it.")
+    try:
+        if ext == ".mat":
+            if p.stat().st_size == 0: raise EmptyMeshError(f"{str(p)!r} is an empty file (0 bytes); it holds no mesh.")
+            V, idx, k = _parse_mat(p)
+        else:
+            data = p.read_bytes()
+            if not data.strip(): raise EmptyMeshError(f"{str(p)!r} is an empty file; it holds no mesh.")
+            V, idx, k = _READERS[ext](data)
+        F = _fan(idx, k)
+    except _Corrupt as e:
+        fix = "Re-save it from MATLAB with save(..., '-v7')" if ext == ".mat" else "Re-export it, or open it in MeshLab to see what is wrong"
+        raise MeshFormatError(f"{str(p)!r} is not a valid {ext} file: {e}. {fix}.") from None
+    except OSError as e:
+        raise MeshFileError(f"cannot read {str(p)!r}: {e.strerror or e}; check the file's permissions.") from None
+    except (FmhamilError, MemoryError): raise
+    except Exception as e:   # any other parsing accident on garbage input is still a format problem, never a raw traceback
+        raise MeshFormatError(f"{str(p)!r} could not be parsed as {ext} ({type(e).__name__}: {e}); re-export the file.") from None
+    n_poly = int((k > 3).sum())
+    if n_poly:
+        warnings.warn(f"{p.name}: {n_poly} of {k.size} faces are polygons (up to {int(k.max())} corners); "
+                      f"they were fan-triangulated into {int((k[k > 3] - 2).sum())} triangles, giving {F.shape[0]} triangles in all.",
+                      stacklevel=2)
+    try: mesh = TriMesh(V, F, name=p.stem)
+    except MeshError as e: raise type(e)(f"{str(p)!r}: {e}") from None
+    if check:
+        try: check_mesh(mesh)
+        except MeshError as e:
+            raise type(e)(f"{str(p)!r}: {e} (load_mesh(path, check=False) returns the mesh as read, for mesh_report or clean)") from None
+    return mesh
+
+# %% ../nbs/00_mesh.ipynb #4c52ce94
+def _write_off(mesh, f, binary):
+    f.write(f"OFF\n{mesh.n_vertices} {mesh.n_faces} 0\n".encode())
+    np.savetxt(f, mesh.vertices, fmt="%.17g")
+    np.savetxt(f, mesh.faces, fmt="3 %d %d %d")
+
+def _write_obj(mesh, f, binary):
+    np.savetxt(f, mesh.vertices, fmt="v %.17g %.17g %.17g")
+    np.savetxt(f, mesh.faces + 1, fmt="f %d %d %d")
+
+def _write_ply(mesh, f, binary):
+    fmt = "binary_little_endian" if binary else "ascii"
+    f.write((f"ply\nformat {fmt} 1.0\ncomment written by fmhamil\nelement vertex {mesh.n_vertices}\n"
+             "property double x\nproperty double y\nproperty double z\n"
+             f"element face {mesh.n_faces}\nproperty list uchar int vertex_indices\nend_header\n").encode())
+    if binary:
+        f.write(mesh.vertices.astype("<f8").tobytes())
+        rec = np.empty(mesh.n_faces, [("k", "u1"), ("v", "<i4", (3,))]); rec["k"] = 3; rec["v"] = mesh.faces
+        f.write(rec.tobytes())
+    else:
+        np.savetxt(f, mesh.vertices, fmt="%.17g")
+        np.savetxt(f, mesh.faces, fmt="3 %d %d %d")
+
+def _write_stl(mesh, f, binary):
+    N, C = face_normals(mesh), mesh.vertices[mesh.faces]
+    if binary:
+        rec = np.zeros(mesh.n_faces, _STL_DTYPE); rec["normal"] = N; rec["corners"] = C
+        f.write(b"binary STL written by fmhamil".ljust(80, b" ") + np.uint32(mesh.n_faces).tobytes() + rec.tobytes())
+    else:
+        f.write(f"solid {mesh.name or 'mesh'}\n".encode())
+        np.savetxt(f, np.hstack([N, C.reshape(-1, 9)]), fmt="facet normal %.9g %.9g %.9g\n outer loop\n"
+                   + "  vertex %.17g %.17g %.17g\n" * 3 + " endloop\nendfacet")
+        f.write(f"endsolid {mesh.name or 'mesh'}\n".encode())
+
+_WRITERS = {".off": _write_off, ".obj": _write_obj, ".ply": _write_ply, ".stl": _write_stl}
+
+def save_mesh(mesh:TriMesh, path, binary:bool=True) -> Path:
+    "Write `mesh` to .off/.obj/.ply/.stl/.mat (format from the extension; `binary` for .ply/.stl). Returns the path."
+    if not isinstance(mesh, TriMesh): raise ShapeError(f"save_mesh needs a TriMesh, got {type(mesh).__name__}; wrap arrays in TriMesh(V, F).")
+    p, ext = _mesh_path(path)
+    if not p.parent.is_dir(): raise MeshFileError(f"cannot write {str(p)!r}: the folder {str(p.parent)!r} does not exist; create it first.")
+    try:
+        if ext == ".mat":
+            import scipy.io
+            V = mesh.vertices
+            scipy.io.savemat(str(p), {"surface": {"X": V[:, :1], "Y": V[:, 1:2], "Z": V[:, 2:],
+                                                  "TRIV": (mesh.faces + 1).astype(np.float64)}})
+        else:
+            with open(p, "wb") as f: _WRITERS[ext](mesh, f, binary)
+    except OSError as e:
+        raise MeshFileError(f"cannot write {str(p)!r}: {e.strerror or e}; check the folder's permissions and free space.") from None
+    return p
