@@ -13,7 +13,7 @@ from .errors import ShapeError, as_vertex_array
 
 # %% auto #0
 __all__ = ['POTENTIALS', 'NORMALIZATIONS', 'Basis', 'eigensolve', 'cache_dir', 'lbo_basis', 'hamiltonian_potential',
-           'participation', 'hamiltonian_basis']
+           'participation', 'hamiltonian_basis', 'ReducedHamiltonian', 'principal_angles']
 
 # %% ../nbs/03_basis.ipynb #d12655da
 @dataclass(eq=False)
@@ -291,3 +291,38 @@ def hamiltonian_basis(mesh:TriMesh, k:int=100, mu:float=1.0, potential="gaussian
               dict(info, smooth=float(smooth), normalize=normalize))
     _cache_save(path, B)
     return B
+
+# %% ../nbs/03_basis.ipynb #f472f16d
+import scipy.linalg
+
+class ReducedHamiltonian:
+    "Fast approximate Hamiltonian bases for many μ from one LBO basis of m functions (a Rayleigh–Ritz projection)."
+    def __init__(self, mesh:TriMesh, m:int=300, potential="gaussian", smooth:float=0.0, normalize:str="none",
+                 lbo:Basis|None=None, cache=None):
+        self.lbo = lbo if lbo is not None else lbo_basis(mesh, m, cache=cache)
+        if self.lbo.n != mesh.n_vertices:
+            raise ShapeError(f"the LBO basis has {self.lbo.n} rows but the mesh has {mesh.n_vertices} vertices.")
+        self.v = hamiltonian_potential(mesh, potential, smooth, normalize)
+        Phi, a = self.lbo.vectors, self.lbo.mass
+        self.Vm = Phi.T @ ((a * self.v)[:, None] * Phi)        # (m, m), once per potential
+        self.potential_name = potential if isinstance(potential, str) else "array"
+        self.mesh_key, self.smooth, self.normalize = mesh.key, smooth, normalize
+
+    def basis(self, mu:float, k:int=100) -> Basis:
+        "Approximate Hamiltonian basis for this μ (k <= m functions)."
+        m = self.lbo.k
+        if not 1 <= k <= m: raise ShapeError(f"k = {k} must be between 1 and the reduced size m = {m}.")
+        t0 = time.perf_counter()
+        H = np.diag(self.lbo.values) + float(mu) * self.Vm
+        theta, U = scipy.linalg.eigh(H, subset_by_index=[0, k - 1])
+        X = _fix_signs(self.lbo.vectors @ U, self.lbo.mass)
+        return Basis(X, theta, self.lbo.mass, "hamiltonian", float(mu), self.v, self.potential_name, self.mesh_key,
+                     self.lbo.scale, dict(reduced=True, m=m, time=time.perf_counter() - t0,
+                                          smooth=self.smooth, normalize=self.normalize))
+
+def principal_angles(B1:Basis, B2:Basis, k:int|None=None, k2:int|None=None) -> np.ndarray:
+    "Principal angles (radians, ascending) between span of B1's first `k` and B2's first `k2` (default `k`) functions on one mesh."
+    k = min(B1.k, B2.k) if k is None else k
+    k2 = k if k2 is None else k2
+    G = B1.vectors[:, :k].T @ (B1.mass[:, None] * B2.vectors[:, :k2])
+    return np.arccos(np.clip(np.linalg.svd(G, compute_uv=False), -1, 1))[::-1]

@@ -1,0 +1,187 @@
+"""Spectral bases: exactness (residuals, orthonormality, known spectra), bounds, invariances, cache."""
+import numpy as np
+import pytest
+
+from fmhamil.basis import (Basis, ReducedHamiltonian, eigensolve, hamiltonian_basis, hamiltonian_potential,
+                           lbo_basis, participation, principal_angles)
+from fmhamil.errors import ConvergenceError, FmhamilError, OptionError, ShapeError
+from fmhamil.mesh import TriMesh, icosphere, load_mesh, normalize_unit_area, torus
+from fmhamil.operators import mass, stiffness
+from fmhamil.data import permute_vertices, synthetic_shape
+
+
+@pytest.fixture(scope="module")
+def wolf(data_dir):
+    return load_mesh(data_dir / "tosca" / "wolf0.off")
+
+
+@pytest.fixture(scope="module")
+def creature():
+    return synthetic_shape(2000)
+
+
+def _generalized_residual(mesh, B):
+    "max_i ||(W + mu A diag(v)) x_i - theta_i A x_i||_A^-1 / max(|theta|, 1), computed independently."
+    unit, _, _ = normalize_unit_area(mesh)
+    W, a = stiffness(unit), mass(unit)
+    X = B.vectors
+    HX = W @ X
+    if B.potential is not None and B.mu != 0:
+        HX = HX + B.mu * (a * B.potential)[:, None] * X
+    R = (HX - a[:, None] * X * B.values) / np.sqrt(a)[:, None]
+    return np.linalg.norm(R, axis=0).max() / max(np.abs(B.values).max(), 1.0)
+
+
+def test_sphere_spectrum_and_multiplicities():
+    r = 1.7
+    S = icosphere(4, radius=r)
+    B = lbo_basis(S, 25, cache=False)
+    # unit-area sphere: r^2 = 1/(4 pi) -> eigenvalues 4 pi l(l+1), multiplicity 2l+1
+    l = np.repeat(np.arange(5), 2 * np.arange(5) + 1)
+    assert np.allclose(B.values, 4 * np.pi * l * (l + 1), rtol=0.02, atol=1e-8)
+    # the scale maps eigenvalues back to the original sphere: l(l+1)/r^2
+    assert np.allclose(B.values[1:4] * B.scale ** 2, 2 / r ** 2, rtol=0.01)
+
+
+def test_lbo_exact(creature):
+    B = lbo_basis(creature, 60, cache=False)
+    assert B.orthonormality_error() < 1e-9
+    assert _generalized_residual(creature, B) < 1e-8
+    assert np.all(np.diff(B.values) >= -1e-9) and abs(B.values[0]) < 1e-8
+    assert np.allclose(B.mass.sum(), 1.0)
+
+
+def test_mu_zero_is_lbo(creature):
+    L = lbo_basis(creature, 30, cache=False)
+    H = hamiltonian_basis(creature, 30, mu=0.0, cache=False)
+    assert np.allclose(L.values, H.values, atol=1e-8)
+    assert principal_angles(L, H, 25).max() < 1e-6
+
+
+@pytest.mark.parametrize("normalize,mu", [("none", 1.0), ("rms", 100.0), ("minmax", 2000.0)])
+def test_hamiltonian_exact_and_weyl_bounds(creature, normalize, mu):
+    L = lbo_basis(creature, 40, cache=False)
+    H = hamiltonian_basis(creature, 40, mu=mu, potential="gaussian", normalize=normalize, cache=False)
+    assert H.orthonormality_error() < 1e-9 and _generalized_residual(creature, H) < 1e-8
+    v = H.potential
+    tol = 1e-7 * max(1.0, np.abs(H.values).max())
+    assert np.all(L.values + mu * v.min() - tol <= H.values)
+    assert np.all(H.values <= L.values + mu * v.max() + tol)
+    if normalize == "none":
+        assert v.min() < 0                      # signed Gaussian curvature: a negative potential works
+
+
+def test_negative_potential_gives_smallest_pairs():
+    # a potential that is very negative on a patch: the lowest states localise there, and eigsh must find them
+    S = icosphere(3)
+    v = -np.exp(-20 * np.sum((S.vertices - S.vertices[0]) ** 2, 1))
+    H = hamiltonian_basis(S, 10, mu=500.0, potential=v, cache=False)
+    unit, _, _ = normalize_unit_area(S)
+    W, a = stiffness(unit).toarray(), mass(unit)
+    D = 1 / np.sqrt(a)
+    dense = np.linalg.eigvalsh(D[:, None] * W * D[None, :] + 500.0 * np.diag(v))
+    assert np.allclose(H.values, dense[:10], rtol=1e-8, atol=1e-6)
+
+
+def test_invariance_permutation_and_rigid_motion(creature):
+    B = hamiltonian_basis(creature, 20, mu=2000.0, normalize="minmax", cache=False)
+    perm = np.random.default_rng(1).permutation(creature.n_vertices)
+    P = hamiltonian_basis(permute_vertices(creature, perm), 20, mu=2000.0, normalize="minmax", cache=False)
+    assert np.allclose(P.values, B.values, rtol=1e-8, atol=1e-8)
+    # same subspace, function by function (the sign rule is permutation invariant)
+    simple = [i for i in range(20) if (i == 0 or B.values[i] - B.values[i - 1] > 1e-4 * abs(B.values).max())
+              and (i == 19 or B.values[i + 1] - B.values[i] > 1e-4 * abs(B.values).max())]
+    assert len(simple) > 5
+    assert np.allclose(P.vectors[:, simple], B.vectors[perm][:, simple], atol=1e-6)
+    c, s = np.cos(0.7), np.sin(0.7)
+    R = np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]])
+    M2 = creature.copy(vertices=creature.vertices @ R.T * 3.0 + [5, -2, 1])
+    Q = hamiltonian_basis(M2, 20, mu=2000.0, normalize="minmax", cache=False)
+    assert np.allclose(Q.values, B.values, rtol=1e-7, atol=1e-7)
+    assert np.allclose(Q.vectors[:, simple], B.vectors[:, simple], atol=1e-6)
+
+
+def test_deterministic(creature):
+    a = lbo_basis(creature, 20, cache=False)
+    b = lbo_basis(creature, 20, cache=False)
+    assert np.array_equal(a.vectors, b.vectors)
+
+
+def test_reconstruction_error_falls_with_k(creature):
+    B = lbo_basis(creature, 120, cache=False)
+    X = creature.vertices
+    errs = []
+    for k in (10, 30, 60, 120):
+        rec = B.reconstruct(B.project(X, k))
+        errs.append(np.sqrt((B.mass[:, None] * (rec - X) ** 2).sum()))
+    assert all(e2 < e1 for e1, e2 in zip(errs, errs[1:]))
+
+
+def test_raw_curvature_collapses_smoothed_does_not(creature):
+    "The documented failure mode: large mu on raw K localises the first functions onto single vertices."
+    L = lbo_basis(creature, 10, cache=False)
+    raw = hamiltonian_basis(creature, 10, mu=100.0, normalize="none", cache=False)
+    mm = hamiltonian_basis(creature, 10, mu=5000.0, normalize="minmax", cache=False)
+    n = creature.n_vertices
+    # IPR ~ 1/(area of support): raw K at mu = 100 puts each function on a few vertices (IPR ~ n/2),
+    # the min-max potential at the paper's mu = 5000 localises (more than LBO) but stays spread out
+    assert np.median(participation(raw)) > 0.25 * n
+    assert np.median(participation(L)) < np.median(participation(mm)) < 0.05 * n
+
+
+def test_reduced_hamiltonian_close_to_exact(creature):
+    R = ReducedHamiltonian(creature, m=300, normalize="minmax", cache=False)
+    for mu in (100.0, 1000.0):
+        approx = R.basis(mu, 30)
+        exact = hamiltonian_basis(creature, 30, mu=mu, normalize="minmax", cache=False)
+        assert approx.orthonormality_error() < 1e-9
+        # Rayleigh-Ritz: upper bounds, and close (measured: <= 0.6% at mu = 1000)
+        assert np.all(approx.values >= exact.values - 1e-6 * np.abs(exact.values).max())
+        assert np.max(np.abs(approx.values - exact.values) / np.maximum(np.abs(exact.values), 1.0)) < 0.01
+        # the first 10 approximate functions lie in the span of the first 15 exact ones (a cluster may straddle 10)
+        assert np.sin(principal_angles(approx, exact, 10, 15)).max() < 0.1
+
+
+def test_cache_roundtrip_and_corruption(creature, tmp_path):
+    a = hamiltonian_basis(creature, 15, mu=10.0, normalize="rms", cache=tmp_path)
+    files = list(tmp_path.glob("*.npz"))
+    assert len(files) == 1
+    b = hamiltonian_basis(creature, 15, mu=10.0, normalize="rms", cache=tmp_path)
+    assert "cached" in b.info and np.array_equal(a.vectors, b.vectors) and np.array_equal(a.potential, b.potential)
+    # a different parameter is a different entry
+    hamiltonian_basis(creature, 15, mu=11.0, normalize="rms", cache=tmp_path)
+    assert len(list(tmp_path.glob("*.npz"))) == 2
+    # corrupt the first entry: detected, recomputed, rewritten
+    files[0].write_bytes(files[0].read_bytes()[:200])
+    with pytest.warns(UserWarning, match="corrupt"):
+        c = hamiltonian_basis(creature, 15, mu=10.0, normalize="rms", cache=tmp_path)
+    assert "cached" not in c.info and np.allclose(c.vectors, a.vectors)
+    d = hamiltonian_basis(creature, 15, mu=10.0, normalize="rms", cache=tmp_path)
+    assert "cached" in d.info
+
+
+def test_bad_inputs(creature):
+    with pytest.raises(ShapeError):
+        lbo_basis(creature, 0, cache=False)
+    with pytest.raises(ShapeError):
+        lbo_basis(creature, creature.n_vertices, cache=False)
+    with pytest.raises(OptionError):
+        hamiltonian_basis(creature, 5, mu=1.0, potential="nope", cache=False)
+    with pytest.raises(OptionError):
+        hamiltonian_basis(creature, 5, mu=1.0, normalize="zscore", cache=False)
+    with pytest.raises(OptionError):
+        hamiltonian_basis(creature, 5, mu=float("nan"), cache=False)
+    with pytest.raises(ShapeError):
+        hamiltonian_basis(creature, 5, mu=1.0, potential=np.ones(3), cache=False)
+    with pytest.raises(FmhamilError):
+        hamiltonian_basis(creature, 5, mu=1.0, potential=np.full(creature.n_vertices, np.nan), cache=False)
+    with pytest.raises(ShapeError):
+        lbo_basis(np.zeros((3, 3)), 5, cache=False)
+    with pytest.raises(ConvergenceError):
+        unit, _, _ = normalize_unit_area(creature)
+        eigensolve(stiffness(unit), mass(unit), 20, maxiter=1)
+
+
+def test_wolf_basis(wolf):
+    B = lbo_basis(wolf, 100, cache=False)
+    assert B.orthonormality_error() < 1e-9 and _generalized_residual(wolf, B) < 1e-8
