@@ -71,24 +71,34 @@ class Basis:
         mu = f", mu={self.mu:g}, potential={self.potential_name!r}" if self.kind == "hamiltonian" else ""
         return f"Basis({self.kind}, n={self.n}, k={self.k}{mu})"
 
-# %% ../nbs/03_basis.ipynb #94d9f666
+# %% ../nbs/03_basis.ipynb #c091a792
 import time
 
+import scipy.linalg
 import scipy.sparse as sp
 import scipy.sparse.linalg as sla
 
 from .errors import ConvergenceError, OptionError
 
 def _spd_solver(M:sp.spmatrix):
-    "(solve, name): a function applying M^{-1} for a sparse SPD matrix M, CHOLMOD when available, else SuperLU."
-    M = sp.csc_matrix(M)
+    "(solve, backend) applying M^{-1} to (n,) or (n, r) arrays for a sparse SPD M: CHOLMOD (via the cholespy wheel) when installed, else SuperLU."
+    M = sp.csc_matrix(M); M.sort_indices()
+    n = M.shape[0]
     try:
-        from sksparse.cholmod import cholesky          # optional: scikit-sparse
-        f = cholesky(M)
-        return f, "cholmod"
-    except ImportError: pass
-    except Exception as e:                              # not positive definite, ...
-        raise ConvergenceError(f"Cholesky factorisation failed ({e}); the shifted operator is not positive definite.") from None
+        import cholespy
+    except ImportError:
+        cholespy = None
+    if cholespy is not None:
+        try:
+            f = cholespy.CholeskySolverD(n, M.indptr.astype(np.int32), M.indices.astype(np.int32),
+                                         M.data.astype(np.float64), cholespy.MatrixType.CSC)
+        except Exception as e:       # CHOLMOD reports a matrix that is not positive definite
+            raise ConvergenceError(f"the shifted operator is not positive definite ({e}); "
+                                   "check the mesh with fmhamil.mesh.check_mesh and the potential for NaN/inf.") from None
+        def solve(B):
+            B = np.ascontiguousarray(B, dtype=np.float64); X = np.empty_like(B); f.solve(B, X); return X
+        return solve, "cholmod"
+    # SuperLU with a symmetric ordering and no pivoting: an LDL^T-like factor of an SPD matrix
     lu = sla.splu(M, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0, options=dict(SymmetricMode=True))
     return lu.solve, "superlu"
 
@@ -100,6 +110,7 @@ def _fix_signs(X:np.ndarray, a:np.ndarray) -> np.ndarray:
     s = np.where(np.abs(skew) > 1e-6 * scale, np.sign(skew), np.sign(big))
     return X * np.where(s == 0, 1.0, s)
 
+
 def eigensolve(W:sp.spmatrix, a:np.ndarray, k:int, potential:np.ndarray|None=None, mu:float=0.0,
                tol:float=1e-8, maxiter:int|None=None):
     "k smallest pairs of (W + mu·A·diag(v)) x = θ A x: (values (k,), vectors (n, k) A-orthonormal, info)."
@@ -107,38 +118,41 @@ def eigensolve(W:sp.spmatrix, a:np.ndarray, k:int, potential:np.ndarray|None=Non
     if not (isinstance(k, (int, np.integer)) and 1 <= k < n - 1):
         raise ShapeError(f"k = {k!r} eigenpairs requested on a mesh of {n} vertices; choose 1 <= k < {n - 1}.")
     t0 = time.perf_counter()
-    d = 1.0 / np.sqrt(a)
-    S = sp.csr_matrix(W.multiply(d[:, None]).multiply(d[None, :]))
+    K = sp.csr_matrix(W)
     vmin = 0.0
     if potential is not None and mu != 0:
         pv = mu * potential
-        S = S + sp.diags(pv)
+        K = K + sp.diags(a * pv)
         vmin = float(pv.min())
-    # shift just below the spectrum: θ_1 >= λ_1 + μ·min(v) >= μ·min(v) (λ_1 = 0)
-    spread = max(1.0, abs(vmin))
-    sigma = vmin - 1e-3 * spread
+    # shift below the spectrum: θ_1 >= λ_1 + μ·min(v) >= μ·min(v) (λ_1 = 0), so K − σA is positive definite
+    sigma = vmin - max(1.0, 1e-3 * abs(vmin))
+    d = 1.0 / np.sqrt(a)
+    S = sp.csr_matrix(K.multiply(d[:, None]).multiply(d[None, :]))       # A^{-1/2} K A^{-1/2}
     solve, backend = _spd_solver(S - sigma * sp.identity(n, format="csr"))
-    OPinv = sla.LinearOperator((n, n), matvec=solve, dtype=np.float64)
+    OPinv = sla.LinearOperator((n, n), matvec=solve, matmat=solve, dtype=np.float64)
     v0 = np.random.default_rng(12345).standard_normal(n)  # fixed start: deterministic
     t1 = time.perf_counter()
-    try:
-        theta, Y = sla.eigsh(S, k=k, sigma=sigma, which="LM", OPinv=OPinv, v0=v0, tol=0, maxiter=maxiter,
-                             ncv=min(n, max(2 * k + 1, 20)))
-    except sla.ArpackNoConvergence as e:
-        raise ConvergenceError(f"the eigensolver found only {len(e.eigenvalues)} of {k} eigenpairs before maxiter; "
-                               "raise maxiter, ask for fewer functions, or check the mesh with fmhamil.mesh.check_mesh.") from None
+    for arpack_tol in (tol * 1e-2, 0.0):     # 0 = machine precision, a retry when the cheaper run falls short
+        try:
+            theta, Y = sla.eigsh(S, k=k, sigma=sigma, which="LM", OPinv=OPinv, v0=v0, tol=arpack_tol,
+                                 maxiter=maxiter, ncv=min(n, max(2 * k + 1, 20)))
+        except sla.ArpackNoConvergence as e:
+            raise ConvergenceError(f"the eigensolver found only {len(e.eigenvalues)} of {k} eigenpairs before maxiter; "
+                                   "raise maxiter, ask for fewer functions, or check the mesh with fmhamil.mesh.check_mesh.") from None
+        res = np.linalg.norm(S @ Y - Y * theta, axis=0) / max(np.abs(theta).max(), 1.0)
+        if res.max() <= tol: break
+    X = d[:, None] * Y
     order = np.argsort(theta)
-    theta, Y = theta[order], Y[:, order]
-    # residuals of the standard problem (the scaled generalized ones are the same numbers)
-    SY = S @ Y
-    normS = max(abs(theta).max(), 1.0)
-    res = np.linalg.norm(SY - Y * theta, axis=0) / (normS * np.linalg.norm(Y, axis=0))
+    theta, X = theta[order], X[:, order]
+    # residual of the generalized problem in the A^{-1} norm, relative to the spectral scale
+    R = (K @ X - a[:, None] * X * theta) * d[:, None]
+    res = np.linalg.norm(R, axis=0) / max(np.abs(theta).max(), 1.0)
     if not np.all(res <= tol):
         bad = np.flatnonzero(~(res <= tol))
         raise ConvergenceError(f"{bad.size} eigenpairs have relative residual above {tol:g} (worst {np.nanmax(res):.2e}); "
                                "the mesh may be badly conditioned: run fmhamil.mesh.clean, or loosen tol.")
-    X = _fix_signs(d[:, None] * Y, a)
-    info = dict(backend=backend, sigma=sigma, max_residual=float(res.max()),
+    X = _fix_signs(X, a)
+    info = dict(method="arpack", backend=backend, sigma=sigma, max_residual=float(res.max()),
                 factor_time=t1 - t0, solve_time=time.perf_counter() - t1)
     return theta, X, info
 
@@ -267,14 +281,14 @@ def participation(B:Basis) -> np.ndarray:
     "(k,) inverse participation ratio Σ a ψ⁴ of each A-normalised function (1: spread over the whole unit-area shape; ~1/a_i: one vertex)."
     return (B.mass[:, None] * B.vectors ** 4).sum(0)
 
-# %% ../nbs/03_basis.ipynb #0c0fdbf9
+# %% ../nbs/03_basis.ipynb #f6ef52b5
 def _potential_params(pot, smooth, normalize):
     "JSON-able description of a potential (an array is identified by its hash)."
     name = pot if isinstance(pot, str) else "array:" + _digest(np.asarray(pot, dtype=np.float64))[:16]
     return dict(potential=name, smooth=float(smooth), normalize=normalize)
 
-def hamiltonian_basis(mesh:TriMesh, k:int=100, mu:float=1.0, potential="gaussian", smooth:float=0.0,
-                      normalize:str="none", mass_kind:str="barycentric", tol:float=1e-8, cache=None) -> Basis:
+def hamiltonian_basis(mesh:TriMesh, k:int, mu:float, potential="gaussian", smooth:float=0.0,
+                      normalize:str="minmax", mass_kind:str="barycentric", tol:float=1e-8, cache=None) -> Basis:
     "First `k` eigenfunctions of (W + mu·A·diag(v)) Ψ = A Ψ Θ on the unit-area mesh; v from `potential` (name or (n,) array)."
     mu = float(mu)
     if not np.isfinite(mu): raise OptionError(f"mu must be a finite number, got {mu}.")
@@ -292,12 +306,12 @@ def hamiltonian_basis(mesh:TriMesh, k:int=100, mu:float=1.0, potential="gaussian
     _cache_save(path, B)
     return B
 
-# %% ../nbs/03_basis.ipynb #f472f16d
+# %% ../nbs/03_basis.ipynb #1ec6c0a7
 import scipy.linalg
 
 class ReducedHamiltonian:
     "Fast approximate Hamiltonian bases for many μ from one LBO basis of m functions (a Rayleigh–Ritz projection)."
-    def __init__(self, mesh:TriMesh, m:int=300, potential="gaussian", smooth:float=0.0, normalize:str="none",
+    def __init__(self, mesh:TriMesh, m:int=300, potential="gaussian", smooth:float=0.0, normalize:str="minmax",
                  lbo:Basis|None=None, cache=None):
         self.lbo = lbo if lbo is not None else lbo_basis(mesh, m, cache=cache)
         if self.lbo.n != mesh.n_vertices:

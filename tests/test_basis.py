@@ -75,7 +75,7 @@ def test_negative_potential_gives_smallest_pairs():
     # a potential that is very negative on a patch: the lowest states localise there, and eigsh must find them
     S = icosphere(3)
     v = -np.exp(-20 * np.sum((S.vertices - S.vertices[0]) ** 2, 1))
-    H = hamiltonian_basis(S, 10, mu=500.0, potential=v, cache=False)
+    H = hamiltonian_basis(S, 10, mu=500.0, potential=v, normalize="none", cache=False)
     unit, _, _ = normalize_unit_area(S)
     W, a = stiffness(unit).toarray(), mass(unit)
     D = 1 / np.sqrt(a)
@@ -185,3 +185,4 @@ def test_bad_inputs(creature):
 def test_wolf_basis(wolf):
     B = lbo_basis(wolf, 100, cache=False)
     assert B.orthonormality_error() < 1e-9 and _generalized_residual(wolf, B) < 1e-8
+
