@@ -19,7 +19,7 @@ __all__ = ['TriMesh', 'icosphere', 'torus', 'find_data_dir', 'face_areas', 'face
            'inconsistent_edges', 'MeshReport', 'mesh_report', 'check_mesh', 'CleanReport', 'clean', 'largest_component',
            'triangulate', 'load_mesh', 'save_mesh']
 
-# %% ../nbs/00_mesh.ipynb #d9629572
+# %% ../nbs/00_mesh.ipynb #45beb6f7
 class TriMesh:
     "A triangle mesh: `vertices` (n, 3) float64 and `faces` (m, 3) int64, immutable."
     def __init__(self, vertices, faces, name:str|None=None):
@@ -48,8 +48,9 @@ class TriMesh:
         F = np.array(F, dtype=np.int64, order="C")
         lo, hi = F.min(), F.max()
         if lo < 0 or hi >= V.shape[0]:
+            hint = " They look 1-based (MATLAB): pass `faces - 1`." if lo == 1 and hi == V.shape[0] else ""
             raise FaceIndexError(f"face indices span [{lo}, {hi}] but there are {V.shape[0]} vertices (valid: 0..{V.shape[0]-1}); "
-                                 "faces must be 0-based (a 1-based MATLAB array needs `faces - 1`).")
+                                 f"faces must be 0-based indices into the vertex array.{hint}")
         V.flags.writeable = False; F.flags.writeable = False
         self.vertices, self.faces, self.name = V, F, name
         self._key = None
