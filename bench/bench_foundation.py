@@ -15,14 +15,11 @@ from fmhamil.operators import mass, stiffness
 
 
 def load(path):
-    "fmhamil.mesh.load_mesh when it exists, else pymeshlab (the package's own file reader)."
-    if hasattr(fm, "load_mesh"):
+    "fmhamil.mesh.load_mesh with its validation (check=True), as a user calls it."
+    import warnings
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")          # david's orientation warning
         return fm.load_mesh(path)
-    import pymeshlab
-    ms = pymeshlab.MeshSet()
-    ms.load_new_mesh(str(path))
-    m = ms.current_mesh()
-    return fm.TriMesh(m.vertex_matrix(), m.face_matrix(), name=path.stem)
 
 
 def best_of(fn, repeat):
@@ -48,7 +45,7 @@ def main(argv=None):
               ("mass (mixed)", best_of(lambda: mass(M, "mixed"), args.repeat)[0]),
               ("gaussian_curvature K", best_of(lambda: gaussian_curvature(M), args.repeat)[0]),
               ("mean_curvature H", best_of(lambda: mean_curvature(M), args.repeat)[0])]
-    loader = "fmhamil.mesh.load_mesh" if hasattr(fm, "load_mesh") else "pymeshlab"
+    loader = "fmhamil.mesh.load_mesh"
     print(f"{path.name}: {M.n_vertices} vertices, {M.n_faces} faces (loader: {loader}; best of {args.repeat}; numpy {np.__version__})")
     for name, t in stages:
         print(f"  {name:22s} {t * 1e3:8.1f} ms")
