@@ -1,0 +1,114 @@
+"""End-to-end matching (fmhamil.match): identity, invariance to vertex order, accuracy bounds, I/O, errors, orientation."""
+import numpy as np
+import pytest
+
+from fmhamil.basis import lbo_basis
+from fmhamil.data import inverse_permutation, load_pair, permute_vertices, synthetic_pair
+from fmhamil.evaluation import geodesic_error
+from fmhamil.errors import FmhamilError, NonFiniteError, OptionError, ShapeError
+from fmhamil.match import Correspondence, match, orientation_score
+from fmhamil.mesh import icosphere, total_area
+
+
+def _error(target, p2p, gt):
+    "Per-vertex geodesic error normalised by sqrt(target area)."
+    return np.asarray(geodesic_error(target, p2p, gt))
+
+
+# bounds stated in nbs/05b_match.ipynb; measured values are far inside them
+SYNTHETIC_MEAN_BOUND = 0.03      # default pipeline, synthetic_pair(2000): measured ~0.001
+FAUST_ACC_BOUND = 0.95           # default pipeline, FAUST tr_reg_000 -> 007, fraction within 0.1: measured 0.966
+
+
+@pytest.fixture(scope="module")
+def pair():
+    return synthetic_pair(2000)
+
+
+@pytest.fixture(scope="module")
+def default_result(pair):
+    return match(pair.source, pair.target, cache=False)
+
+
+def test_self_map_is_identity(pair):
+    S = pair.source
+    r = match(S, S, k=20, k_final=30, cache=False)
+    assert np.mean(r.p2p == np.arange(S.n_vertices)) >= 0.99
+    low = r.C_init[:10, :10]
+    assert np.abs(np.abs(low) - np.eye(10)).max() < 0.1      # diagonal ±1 (eigenvector signs are arbitrary)
+    assert r.info["chosen"] == "preserving"
+
+
+def test_synthetic_accuracy_bound(pair, default_result):
+    e = _error(pair.target, default_result.p2p, pair.gt)
+    assert e.mean() < SYNTHETIC_MEAN_BOUND
+    assert set(default_result.timings) >= {"bases", "descriptors", "fit", "refine", "conversion"}
+
+
+def test_shuffled_target_gives_permuted_result(pair, default_result):
+    perm = np.random.default_rng(7).permutation(pair.target.n_vertices)
+    T2 = permute_vertices(pair.target, perm)           # new vertex j is old vertex perm[j]
+    gt2 = inverse_permutation(perm)[pair.gt]
+    r2 = match(pair.source, T2, cache=False)
+    e1 = _error(pair.target, default_result.p2p, pair.gt).mean()
+    e2 = _error(T2, r2.p2p, gt2).mean()
+    assert e2 < SYNTHETIC_MEAN_BOUND and abs(e1 - e2) < 0.01
+    # the same map up to the renumbering, except where sampling noise moves an image to a neighbour
+    assert np.mean(perm[r2.p2p] == default_result.p2p) > 0.8
+
+
+def test_save_load_roundtrip(default_result, tmp_path):
+    path = default_result.save(tmp_path / "corr.npz")
+    with np.load(path) as z:
+        assert "p2p" in z.files and "basis_source" not in z.files and "source_vectors" not in z.files
+    back = Correspondence.load(path)
+    assert np.array_equal(back.p2p, default_result.p2p) and back.p2p.dtype == np.int64
+    assert np.array_equal(back.C, default_result.C) and np.array_equal(back.C_init, default_result.C_init)
+    assert back.params["k"] == default_result.params["k"] and back.basis_source is None
+    assert back.timings == pytest.approx(default_result.timings)
+    full = Correspondence.load(default_result.save(tmp_path / "full", include_bases=True))
+    assert np.array_equal(full.basis_target.vectors, default_result.basis_target.vectors)
+
+
+def test_bad_inputs():
+    S = icosphere(2)
+    B = lbo_basis(S, 12, cache=False)
+    B8 = B.truncate(8)
+    with pytest.raises(ShapeError, match="8 functions"):
+        match(S, S, k=10, refine="none", basis_source=B, basis_target=B8)
+    with pytest.raises(ShapeError, match="rows"):
+        match(icosphere(1), S, k=10, refine="none", basis_source=B, basis_target=B)
+    F = np.ones((S.n_vertices, 5)); F[3, 2] = np.nan
+    with pytest.raises(NonFiniteError, match="NaN"):
+        match(S, S, k=10, refine="none", orientation="none", descriptors=(F, np.ones((S.n_vertices, 5))))
+    with pytest.raises(ShapeError, match="needs 20"):
+        match(S, S, k=20, refine="none", basis_source=B, basis_target=B)
+    with pytest.raises(ShapeError, match="vertices"):
+        match(S, S, k=5000, refine="icp", cache=False)
+    for kw, msg in ((dict(basis="fourier"), "unknown basis"), (dict(refine="magic"), "unknown refine"),
+                    (dict(orientation="maybe"), "unknown orientation"), (dict(solver="adam"), "unknown solver"),
+                    (dict(descriptors="sift"), "unknown descriptors"), (dict(k=0), "positive integer"),
+                    (dict(k=60, k_final=50), "ZoomOut only grows"), (dict(w_orient=0.0), "w_orient > 0")):
+        with pytest.raises(OptionError, match=msg):
+            match(S, S, **kw)
+    with pytest.raises(OptionError, match="protocol"):
+        match(S, S, "fastest")
+    with pytest.raises(FmhamilError):
+        match(S.vertices, S)
+
+
+def test_orientation_score_on_mirror():
+    S = icosphere(3)
+    from fmhamil.pointmap import knn
+    mirror = knn(S.vertices * [-1, 1, 1], S.vertices)
+    assert orientation_score(S, S, np.arange(S.n_vertices)) > 0.999 and orientation_score(S, S, mirror) < -0.99
+
+
+@pytest.mark.slow
+def test_orientation_handling_beats_none_on_faust(data_dir):
+    """FAUST humans are left/right symmetric: without orientation handling the default pipeline flips sides (measured 67 %)."""
+    p = load_pair("faust", data_dir)
+    acc = lambda r: np.mean(_error(p.target, r.p2p, p.gt) < 0.1)
+    a_on = acc(match(p.source, p.target, cache=False))
+    a_off = acc(match(p.source, p.target, orientation="none", cache=False))
+    assert a_on >= FAUST_ACC_BOUND and a_on > a_off + 0.1

@@ -1,0 +1,281 @@
+"""Tests of fmhamil.pointmap: nearest neighbours, p2p <-> functional map conversions, ICP and ZoomOut."""
+import numpy as np
+import pytest
+from scipy.spatial.distance import cdist
+
+from fmhamil.basis import Basis, hamiltonian_basis, lbo_basis
+from fmhamil.errors import FmhamilError, NonFiniteError, OptionError, ShapeError
+from fmhamil.mesh import icosphere, load_mesh, total_area
+from fmhamil.pointmap import _knn_method, fmap_to_p2p, icp_refine, knn, p2p_to_fmap, zoomout
+
+K = 50
+
+
+# ---------------------------------------------------------------- fixtures
+@pytest.fixture(scope="module")
+def wolf(data_dir):
+    "wolf0 -> wolf2 (identity ground truth), their LBO bases with K functions."
+    src, tgt = load_mesh(data_dir / "tosca/wolf0.off"), load_mesh(data_dir / "tosca/wolf2.off")
+    return dict(src=src, tgt=tgt, gt=np.arange(src.n_vertices),
+                Bs=lbo_basis(src, K, cache=False), Bt=lbo_basis(tgt, K, cache=False))
+
+
+def err(p, q, target):
+    "Mean Euclidean distance between the images of two maps, over sqrt(target area)."
+    return np.linalg.norm(target.vertices[p] - target.vertices[q], axis=1).mean() / np.sqrt(total_area(target))
+
+
+def permuted(B, perm):
+    "The basis of the mesh renumbered so that new vertex j is old vertex perm[j]."
+    return Basis(B.vectors[perm], B.values, B.mass[perm])
+
+
+def manifold_points(n, d, seed):
+    "n points on a random 2-D surface in R^d (like a spectral embedding): the cluster pruning has work to do."
+    rng = np.random.default_rng(seed)
+    uv = rng.uniform(0, 2 * np.pi, (n, 2))
+    freq = rng.integers(1, 4, (d, 2)); phase = rng.uniform(0, 2 * np.pi, d)
+    return np.cos(uv @ freq.T + phase) / np.sqrt(np.arange(1, d + 1))
+
+
+# ---------------------------------------------------------------- knn
+@pytest.mark.parametrize("d", [1, 3, 8, 9, 24, 60])
+def test_knn_methods_match_brute_force(d):
+    rng = np.random.default_rng(d)
+    X, Y = rng.normal(size=(600, d)), rng.normal(size=(1100, d))
+    D = cdist(X, Y, "sqeuclidean")                                             # direct differences: no cancellation
+    ref = D.argmin(1)
+    for method in ("tree", "blas", "cluster", "auto"):
+        idx, dist = knn(X, Y, return_distance=True, method=method, chunk=97)   # odd chunk: partial blocks
+        assert idx.dtype == np.int64 and idx.shape == (600,)
+        assert np.array_equal(idx, ref), method
+        assert np.allclose(dist, np.sqrt(D.min(1)), rtol=1e-12, atol=1e-12)
+
+
+def test_knn_cluster_exact_on_manifold_data():
+    "Structured data, where whole cells are pruned: still the exact answer (and the auto rule picks 'cluster')."
+    Y = manifold_points(6000, 30, 0)
+    X = manifold_points(6000, 30, 1) + 0.01 * np.random.default_rng(2).normal(size=(6000, 30))
+    ref = knn(X, Y, method="blas")
+    assert _knn_method(6000, 6000, 30) == "cluster"
+    assert np.array_equal(knn(X, Y, method="cluster"), ref)
+    assert np.array_equal(knn(X[:, :6], Y[:, :6], method="tree"), knn(X[:, :6], Y[:, :6], method="cluster"))
+
+
+def test_knn_permutation_and_self():
+    rng = np.random.default_rng(3)
+    X, Y = rng.normal(size=(300, 12)), rng.normal(size=(500, 12))
+    perm = rng.permutation(500)
+    for method in ("tree", "blas", "cluster"):
+        assert np.array_equal(perm[knn(X, Y[perm], method=method)], knn(X, Y, method=method))
+        assert np.array_equal(knn(Y, Y, method=method), np.arange(500))
+
+
+def test_knn_bad_inputs():
+    X = np.zeros((4, 3))
+    with pytest.raises(ShapeError, match="same space"): knn(X, np.zeros((5, 2)))
+    with pytest.raises(ShapeError, match="2-D array"): knn(np.zeros(3), X)
+    with pytest.raises(ShapeError, match="non-empty"): knn(X, np.zeros((0, 3)))
+    with pytest.raises(ShapeError, match="numeric"): knn([["a", "b", "c"]], X)
+    with pytest.raises(NonFiniteError, match="NaN/inf in 1 rows"): knn(X, np.array([[0, 0, np.nan]]))
+    with pytest.raises(OptionError, match="unknown knn method"): knn(X, X, method="annoy")
+    with pytest.raises(OptionError, match="chunk"): knn(X, X, chunk=0)
+
+
+# ---------------------------------------------------------------- conversions
+def test_identity_on_a_sphere_without_data():
+    "No reference data needed: the self-map of a sphere is a fixed point of every conversion and refinement."
+    B = lbo_basis(icosphere(3), 16, cache=False)
+    ident = np.arange(B.n)
+    assert np.abs(p2p_to_fmap(ident, B, B) - np.eye(16)).max() < 1e-8
+    for space in ("target", "source"):
+        assert np.array_equal(fmap_to_p2p(np.eye(16), B, B, space=space), ident)
+    C, p2p, _ = zoomout(np.eye(6), B, B, 16, samples=None)
+    assert np.abs(C - np.eye(16)).max() < 1e-8 and np.array_equal(p2p, ident)
+    C, p2p, info = icp_refine(np.eye(16), B, B)
+    assert np.abs(C - np.eye(16)).max() < 1e-8 and np.array_equal(p2p, ident) and info["iterations"] == 1
+
+
+def test_identity_map_and_identity_fmap(wolf):
+    Bs, n = wolf["Bs"], wolf["src"].n_vertices
+    assert np.abs(p2p_to_fmap(np.arange(n), Bs, Bs) - np.eye(K)).max() < 1e-8
+    B30 = Bs.truncate(30)
+    same = np.mean(fmap_to_p2p(np.eye(30), B30, B30) == np.arange(n))
+    assert same > 0.99                                         # measured: 100 %
+    assert np.mean(fmap_to_p2p(np.eye(30), B30, B30, space="source") == np.arange(n)) > 0.99
+
+
+def test_round_trip_preserves_the_map(wolf):
+    Bs, Bt, gt, tgt = wolf["Bs"], wolf["Bt"], wolf["gt"], wolf["tgt"]
+    C = p2p_to_fmap(gt, Bs, Bt)
+    assert C.shape == (K, K)
+    back = fmap_to_p2p(C, Bs, Bt)
+    # measured at K = 50: 57.8 % of the vertices map exactly, mean error 0.0084 (the rest land on neighbours)
+    assert np.mean(back == gt) > 0.5
+    assert err(back, gt, tgt) < 0.012
+    # rectangular maps use the first k_s / k_t functions
+    C2 = p2p_to_fmap(gt, Bs, Bt, k_s=20, k_t=30)
+    assert C2.shape == (30, 20) and np.allclose(C2, C[:30, :20])
+    assert fmap_to_p2p(C2, Bs, Bt).shape == gt.shape
+    # a p2p given as integral floats (e.g. read from a text file) is accepted
+    assert np.array_equal(p2p_to_fmap(gt.astype(float), Bs, Bt), C)
+
+
+def test_conversions_follow_a_renumbered_target(wolf):
+    Bs, Bt, gt = wolf["Bs"], wolf["Bt"], wolf["gt"]
+    perm = np.random.default_rng(0).permutation(Bt.n); inv = np.argsort(perm)
+    Btp = permuted(Bt, perm)
+    C = p2p_to_fmap(gt, Bs, Bt)
+    assert np.abs(p2p_to_fmap(inv[gt], Bs, Btp) - C).max() < 1e-12          # same map, same C
+    for space in ("target", "source"):
+        assert np.array_equal(perm[fmap_to_p2p(C, Bs, Btp, space=space)], fmap_to_p2p(C, Bs, Bt, space=space))
+
+
+def test_conversion_bad_inputs(wolf):
+    Bs, Bt, gt = wolf["Bs"], wolf["Bt"], wolf["gt"]
+    n = Bs.n
+    with pytest.raises(ShapeError, match=f"source basis has {n} vertices"): p2p_to_fmap(gt[:10], Bs, Bt)
+    with pytest.raises(ShapeError, match=rf"target indices in \[1, {n}\]"): p2p_to_fmap(gt + 1, Bs, Bt)
+    with pytest.raises(ShapeError, match=r"\[-1, "): p2p_to_fmap(gt - 1, Bs, Bt)
+    with pytest.raises(ShapeError, match="integer"): p2p_to_fmap(gt + 0.5, Bs, Bt)
+    with pytest.raises(ShapeError, match="integer"): p2p_to_fmap(gt > 5, Bs, Bt)
+    with pytest.raises(ShapeError, match="k_t = 0"): p2p_to_fmap(gt, Bs, Bt, k_t=0)
+    with pytest.raises(ShapeError, match=f"basis has {K} functions"): p2p_to_fmap(gt, Bs, Bt, k_s=K + 1)
+    with pytest.raises(ShapeError, match=r"\(k_t, k_s\)"): fmap_to_p2p(np.eye(K + 1, 10), Bs, Bt)
+    with pytest.raises(ShapeError, match="2-D"): fmap_to_p2p(np.ones(5), Bs, Bt)
+    with pytest.raises(NonFiniteError): fmap_to_p2p(np.full((5, 5), np.nan), Bs, Bt)
+    with pytest.raises(ShapeError, match="must be a fmhamil Basis"): p2p_to_fmap(gt, Bs.vectors, Bt)
+    with pytest.raises(OptionError, match="unknown space"): fmap_to_p2p(np.eye(5), Bs, Bt, space="both")
+    assert issubclass(ShapeError, FmhamilError) and issubclass(OptionError, FmhamilError)
+
+
+# ---------------------------------------------------------------- ICP
+def test_icp_keeps_a_good_map_and_repairs_a_noisy_one(wolf):
+    Bs, Bt, gt, tgt = wolf["Bs"].truncate(30), wolf["Bt"].truncate(30), wolf["gt"], wolf["tgt"]
+    C = p2p_to_fmap(gt, Bs, Bt)
+    e0 = err(fmap_to_p2p(C, Bs, Bt), gt, tgt)
+    C1, p1, info = icp_refine(C, Bs, Bt)
+    assert np.allclose(C1.T @ C1, np.eye(30), atol=1e-10)                      # orthogonal
+    assert np.array_equal(p1, fmap_to_p2p(C1, Bs, Bt))                         # the map of the returned C
+    # measured: 0.0153 -> 0.0166 (the pair is not exactly isometric, so the orthogonal C is slightly off)
+    assert err(p1, gt, tgt) < 1.15 * e0
+    assert info["iterations"] <= 10 and len(info["changed"]) == info["iterations"]
+    noisy = C + 0.3 * np.linalg.norm(C) / 30 * np.random.default_rng(1).normal(size=C.shape)
+    en = err(fmap_to_p2p(noisy, Bs, Bt), gt, tgt)
+    _, p2, info = icp_refine(noisy, Bs, Bt, n_iter=20)
+    assert err(p2, gt, tgt) < 0.9 * en                                         # measured: 0.0199 -> 0.0166
+    assert info["converged"] and info["changed"][-1] <= 1e-3
+    _, p3, info = icp_refine(noisy, Bs, Bt, n_iter=20, samples=1500)
+    assert info["n_source_samples"] == info["n_target_samples"] == 1500 and p3.shape == gt.shape
+    assert err(p3, gt, tgt) < 1.15 * err(p2, gt, tgt)                          # measured: 0.0173 against 0.0166
+
+
+def test_icp_follows_a_renumbered_target(wolf):
+    Bs, Bt, gt = wolf["Bs"].truncate(20), wolf["Bt"].truncate(20), wolf["gt"]
+    perm = np.random.default_rng(4).permutation(Bt.n)
+    C = p2p_to_fmap(gt, Bs, Bt)
+    Ca, pa, _ = icp_refine(C, Bs, Bt, n_iter=5)
+    Cb, pb, _ = icp_refine(C, Bs, permuted(Bt, perm), n_iter=5)
+    assert np.abs(Ca - Cb).max() < 1e-9 and np.array_equal(perm[pb], pa)
+
+
+def test_icp_bad_inputs(wolf):
+    Bs, Bt = wolf["Bs"], wolf["Bt"]
+    with pytest.raises(OptionError, match="n_iter"): icp_refine(np.eye(10), Bs, Bt, n_iter=-1)
+    with pytest.raises(OptionError, match="tol"): icp_refine(np.eye(10), Bs, Bt, tol=2)
+    with pytest.raises(ShapeError, match=r"\(k_t, k_s\)"): icp_refine(np.eye(K + 5), Bs, Bt)
+
+
+# ---------------------------------------------------------------- ZoomOut
+@pytest.fixture(scope="module")
+def zoom(wolf):
+    "Exact and sampled ZoomOut 20 -> K on the wolf from the ground truth's C."
+    Bs, Bt, gt = wolf["Bs"], wolf["Bt"], wolf["gt"]
+    C20 = p2p_to_fmap(gt, Bs, Bt, 20, 20)
+    return dict(C20=C20, exact=zoomout(C20, Bs, Bt, K, samples=None), sampled=zoomout(C20, Bs, Bt, K))   # default: 3000 samples
+
+
+def test_zoomout_from_ground_truth_stays_accurate(wolf, zoom):
+    Bs, Bt, gt, tgt = wolf["Bs"], wolf["Bt"], wolf["gt"], wolf["tgt"]
+    C, p2p, info = zoom["exact"]
+    e20 = err(fmap_to_p2p(zoom["C20"], Bs, Bt, space="source"), gt, tgt)
+    eK = err(fmap_to_p2p(p2p_to_fmap(gt, Bs, Bt), Bs, Bt, space="source"), gt, tgt)
+    # measured: ground truth at k = 20 0.0180, at k = 50 0.0080; ZoomOut 20 -> 50 0.0084
+    assert err(p2p, gt, tgt) < 0.6 * e20 and err(p2p, gt, tgt) < 1.2 * eK
+    assert C.shape == (K, K) and np.array_equal(p2p, fmap_to_p2p(C, Bs, Bt, space="source"))
+    assert info["iterations"] == K - 20 and info["sizes"] == list(range(21, K + 1))
+    assert info["n_source_samples"] == Bs.n and info["n_target_samples"] == Bt.n
+    assert {"time_iterations", "time_final", "time_total", "changed", "space"} <= set(info)
+
+
+def test_sampled_zoomout_agrees_with_exact(wolf, zoom):
+    gt, tgt = wolf["gt"], wolf["tgt"]
+    _, pe, _ = zoom["exact"]
+    _, ps, info = zoom["sampled"]
+    assert info["n_source_samples"] == info["n_target_samples"] == 3000
+    # measured (3000 samples of 4344, seeds 0, 1, 2): 83 / 86 / 85 % identical images, mean distance
+    # 0.0020 / 0.0014 / 0.0017 · sqrt(area); error vs ground truth 0.0093 / 0.0087 / 0.0088 against 0.0084 exact
+    assert np.mean(ps == pe) > 0.75
+    assert err(ps, pe, tgt) < 0.004
+    assert err(ps, gt, tgt) < 1.2 * err(pe, gt, tgt)
+
+
+def test_zoomout_in_a_hamiltonian_basis(wolf):
+    "Nothing in ZoomOut is specific to the LBO basis: from the ground truth at k = 20 it improves the map."
+    src, tgt, gt = wolf["src"], wolf["tgt"], wolf["gt"]
+    Hs, Ht = (hamiltonian_basis(m, 40, mu=500, smooth=1e-3, normalize="minmax", cache=False) for m in (src, tgt))
+    C20 = p2p_to_fmap(gt, Hs, Ht, 20, 20)
+    e20 = err(fmap_to_p2p(C20, Hs, Ht, space="source"), gt, tgt)
+    _, pe, _ = zoomout(C20, Hs, Ht, 40, samples=None)
+    _, ps, _ = zoomout(C20, Hs, Ht, 40)
+    # measured: 0.0195 at k = 20 (ground truth 0.0116 at k = 40); ZoomOut exact 0.0141, sampled 0.0144
+    assert err(pe, gt, tgt) < 0.85 * e20
+    assert err(ps, gt, tgt) < 1.15 * err(pe, gt, tgt)
+
+
+def test_zoomout_lstsq_on_all_vertices_is_exact(wolf, zoom):
+    "Samples that are all vertices go through the least-squares fit, whose Gram matrix is then I: same result."
+    Bs, Bt = wolf["Bs"], wolf["Bt"]
+    n = np.arange(Bs.n)
+    # a few steps only: over many steps ZoomOut amplifies round-off through near-tied neighbours
+    C, p2p, _ = zoomout(zoom["C20"], Bs, Bt, 23, samples=(n, None))   # None: every target vertex
+    Ce, pe, _ = zoomout(zoom["C20"], Bs, Bt, 23, samples=None)
+    assert np.abs(C - Ce).max() < 1e-8 and np.mean(p2p == pe) > 0.999
+
+
+def test_zoomout_from_p2p_and_rectangular(wolf, zoom):
+    Bs, Bt, gt = wolf["Bs"], wolf["Bt"], wolf["gt"]
+    Ca, pa, _ = zoomout(gt, Bs, Bt, 24, k_init=20, samples=None)
+    Cb, pb, _ = zoomout(zoom["C20"], Bs, Bt, 24, samples=None)
+    assert np.allclose(Ca, Cb) and np.array_equal(pa, pb)
+    C, _, info = zoomout(p2p_to_fmap(gt, Bs, Bt, 20, 24), Bs, Bt, 30, step=4, samples=None)
+    assert C.shape == (30, 30) and info["sizes"] == [(28, 24), (30, 28), 30]
+
+
+def test_zoomout_follows_a_renumbered_target(wolf, zoom):
+    Bs, Bt = wolf["Bs"], wolf["Bt"]
+    perm = np.random.default_rng(5).permutation(Bt.n); inv = np.argsort(perm)
+    Btp = permuted(Bt, perm)
+    Ca, pa, _ = zoomout(zoom["C20"], Bs, Bt, 26, samples=None)
+    Cb, pb, _ = zoomout(zoom["C20"], Bs, Btp, 26, samples=None)
+    assert np.abs(Ca - Cb).max() < 1e-9 and np.array_equal(perm[pb], pa)
+    # sampled: the same physical target samples, renumbered
+    rng = np.random.default_rng(6)
+    si, ti = rng.choice(Bs.n, 800, replace=False), rng.choice(Bt.n, 800, replace=False)
+    Ca, pa, _ = zoomout(zoom["C20"], Bs, Bt, 26, samples=(si, ti))
+    Cb, pb, _ = zoomout(zoom["C20"], Bs, Btp, 26, samples=(si, inv[ti]))
+    assert np.abs(Ca - Cb).max() < 1e-9 and np.array_equal(perm[pb], pa)
+
+
+def test_zoomout_bad_inputs(wolf, zoom):
+    Bs, Bt, gt, C20 = wolf["Bs"], wolf["Bt"], wolf["gt"], zoom["C20"]
+    with pytest.raises(ShapeError, match="k_final = 60"): zoomout(C20, Bs, Bt, 60)
+    with pytest.raises(ShapeError, match="larger than k_final"): zoomout(C20, Bs, Bt, 10)
+    with pytest.raises(OptionError, match="needs k_init"): zoomout(gt, Bs, Bt, 30)
+    with pytest.raises(ShapeError, match="k_init = 40"): zoomout(gt, Bs, Bt, 30, k_init=40)
+    with pytest.raises(OptionError, match="step"): zoomout(C20, Bs, Bt, 30, step=0)
+    with pytest.raises(OptionError, match="at least 60"): zoomout(C20, Bs, Bt, 30, samples=50)
+    with pytest.raises(OptionError, match="positive"): zoomout(C20, Bs, Bt, 30, samples=0)
+    with pytest.raises(ShapeError, match="samples hold indices"): zoomout(C20, Bs, Bt, 30, samples=(gt, gt + 1))
+    with pytest.raises(OptionError, match="unknown space"): zoomout(C20, Bs, Bt, 30, space="middle")
+    with pytest.raises(ShapeError, match="source basis has"): zoomout(gt[:-1], Bs, Bt, 30, k_init=20)
