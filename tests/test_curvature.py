@@ -3,19 +3,10 @@ import numpy as np
 import pytest
 
 from fmhamil.errors import NonFiniteError, OptionError, ShapeError, UnreferencedVertexError
-from fmhamil.mesh import TriMesh, icosphere, torus
+from fmhamil.mesh import TriMesh, icosphere, load_mesh, torus
 from fmhamil.curvature import (angle_defect, boundary_vertex_mask, corner_angles, gaussian_curvature,
                                heat_smooth, mean_curvature)
 from fmhamil.operators import mass, stiffness
-
-
-def _read_off(path):
-    "Minimal OFF reader (the reference meshes are plain OFF, 0-based triangles)."
-    tok = open(path).read().split()
-    nv, nf = int(tok[1]), int(tok[2])
-    V = np.array(tok[4:4 + 3 * nv], float).reshape(nv, 3)
-    F = np.array(tok[4 + 3 * nv:4 + 3 * nv + 4 * nf], int).reshape(nf, 4)[:, 1:]
-    return TriMesh(V, F)
 
 
 def _euler_characteristic(M):
@@ -40,7 +31,7 @@ def _random_rotation(seed=0):
 
 @pytest.fixture(scope="module")
 def shared(data_dir):
-    return {name: _read_off(data_dir / sub / f"{name}.off")
+    return {name: load_mesh(data_dir / sub / f"{name}.off")
             for sub, name in (("tosca", "wolf0"), ("faust", "tr_reg_000"), ("tosca", "david0"))}
 
 

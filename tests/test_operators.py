@@ -5,17 +5,8 @@ import scipy.sparse as sp
 from scipy.sparse.linalg import eigsh
 
 from fmhamil.errors import FmhamilError, OptionError, UnreferencedVertexError
-from fmhamil.mesh import TriMesh, icosphere, torus
+from fmhamil.mesh import TriMesh, icosphere, load_mesh, torus
 from fmhamil.operators import MASS_KINDS, cotangents, laplacian, mass, mass_matrix, stiffness
-
-
-def _read_off(path):
-    "Minimal OFF reader (the reference meshes are plain OFF, 0-based triangles)."
-    tok = open(path).read().split()
-    nv, nf = int(tok[1]), int(tok[2])
-    V = np.array(tok[4:4 + 3 * nv], float).reshape(nv, 3)
-    F = np.array(tok[4 + 3 * nv:4 + 3 * nv + 4 * nf], int).reshape(nf, 4)[:, 1:]
-    return TriMesh(V, F)
 
 
 def _total_area(M):
@@ -50,12 +41,12 @@ def _random_rotation(seed=0):
 
 @pytest.fixture(scope="module")
 def wolf(data_dir):
-    return _read_off(data_dir / "tosca" / "wolf0.off")
+    return load_mesh(data_dir / "tosca" / "wolf0.off")
 
 
 @pytest.fixture(scope="module")
 def faust(data_dir):
-    return _read_off(data_dir / "faust" / "tr_reg_000.off")
+    return load_mesh(data_dir / "faust" / "tr_reg_000.off")
 
 
 def _check_laplacian_structure(W, n):
