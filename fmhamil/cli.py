@@ -16,9 +16,9 @@ import numpy as np
 from .errors import ConvergenceError, FmhamilError
 
 # %% auto #0
-__all__ = ['cmd_info', 'cmd_basis', 'build_parser', 'main']
+__all__ = ['cmd_info', 'cmd_basis', 'cmd_demo', 'build_parser', 'main']
 
-# %% ../nbs/09_cli.ipynb #2f32a266
+# %% ../nbs/09_cli.ipynb #d6b04498
 def _mesh_summary(mesh) -> dict:
     "Report, curvature and Gauss–Bonnet figures of one mesh, as a JSON-able dict."
     from fmhamil.curvature import gaussian_curvature
@@ -79,7 +79,42 @@ def cmd_basis(args) -> dict:
               + " ".join(f"{x:.4g}" for x in B.values[:5]) + f" -> {args.out}")
     return out
 
-# %% ../nbs/09_cli.ipynb #be8ba9d1
+def cmd_demo(args) -> dict:
+    "Synthetic pair -> LBO and Hamiltonian correspondences -> normalised geodesic errors, table, files."
+    from pathlib import Path
+    from fmhamil.data import synthetic_pair
+    from fmhamil.evaluation import accuracy_curve, geodesic_error, summary
+    from fmhamil.match import match
+    out_dir = Path(args.out); out_dir.mkdir(parents=True, exist_ok=True)
+    pair = synthetic_pair(n_vertices=args.n_vertices, seed=args.seed)
+    rows, curves = [], {}
+    for basis in ("lbo", "hamiltonian"):
+        t = time.perf_counter()
+        corr = match(pair.source, pair.target, basis=basis, cache=False)
+        err = geodesic_error(pair.target, corr.p2p, pair.gt)
+        s = summary(err)
+        corr.save(out_dir / f"map_{basis}.npz")
+        curves[basis] = accuracy_curve(err)
+        rows.append(dict(basis=basis, seconds=time.perf_counter() - t, **{k: float(v) for k, v in s.items()},
+                         timings={k: float(v) for k, v in corr.timings.items()}))
+    res = dict(pair=repr(pair), n_vertices=pair.source.n_vertices, rows=rows, out=str(out_dir))
+    (out_dir / "results.json").write_text(json.dumps(res, indent=1))
+    import matplotlib; matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    fig, ax = plt.subplots(figsize=(5, 3.5))
+    for basis, (th, fr) in curves.items(): ax.plot(th, 100 * fr, label=basis)
+    ax.set_xlabel("geodesic error / sqrt(area)"); ax.set_ylabel("% of vertices"); ax.set_title("synthetic pair")
+    ax.legend(); fig.tight_layout(); fig.savefig(out_dir / "accuracy_curves.png", dpi=120); plt.close(fig)
+    if not args.json:
+        print(f"fmhamil demo: {pair!r}")
+        print(f"{'basis':<12}{'mean err':>10}{'@0.05':>8}{'@0.1':>8}{'@0.25':>8}{'time s':>8}")
+        for r in rows:
+            print(f"{r['basis']:<12}{r['mean']:>10.4f}{100 * r['at_0.05']:>7.1f}%{100 * r['at_0.1']:>7.1f}%"
+                  f"{100 * r['at_0.25']:>7.1f}%{r['seconds']:>8.1f}")
+        print(f"wrote {out_dir}/results.json, map_lbo.npz, map_hamiltonian.npz (key 'p2p': source -> target), accuracy_curves.png")
+    return res
+
+# %% ../nbs/09_cli.ipynb #066e5030
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="fmhamil", description="Detail-preserving shape correspondence with Hamiltonian functional maps.")
     p.add_argument("--json", action="store_true", help="print the result as JSON")
@@ -100,6 +135,11 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--normalize", default="minmax")
     b.add_argument("--cache", action="store_true", help="use the on-disk basis cache")
     b.set_defaults(func=cmd_basis)
+    d = sub.add_parser("demo", help="the main job on the embedded synthetic pair: LBO vs Hamiltonian maps, errors, figures")
+    d.add_argument("--out", default="fmhamil_demo", help="output folder (default: fmhamil_demo)")
+    d.add_argument("--n-vertices", type=int, default=3000)
+    d.add_argument("--seed", type=int, default=0)
+    d.set_defaults(func=cmd_demo)
     return p
 
 def main(argv=None) -> int:

@@ -46,3 +46,18 @@ def test_bad_input_messages(tmp_path):
     assert r.returncode == 2 and "Traceback" not in r.stderr
     r = run("info", str(tmp_path / "mesh.xyz"))
     assert r.returncode == 2 and "Traceback" not in r.stderr
+
+
+def test_demo_end_to_end(tmp_path):
+    r = run("--json", "demo", "--out", str(tmp_path), "--n-vertices", "1500")
+    assert r.returncode == 0, r.stderr
+    res = json.loads(r.stdout)
+    rows = {row["basis"]: row for row in res["rows"]}
+    assert set(rows) == {"lbo", "hamiltonian"}
+    for row in rows.values():
+        assert row["at_0.1"] > 0.9 and 0 <= row["mean"] < 0.05
+    saved = json.loads((tmp_path / "results.json").read_text())
+    assert saved["rows"][0]["mean"] == res["rows"][0]["mean"]
+    z = np.load(tmp_path / "map_hamiltonian.npz")
+    assert z["p2p"].shape == (res["n_vertices"],) and z["p2p"].dtype.kind == "i"
+    assert (tmp_path / "accuracy_curves.png").stat().st_size > 1000
