@@ -306,15 +306,15 @@ def permute_faces(mesh:TriMesh, perm) -> TriMesh:
     "Reorder faces: new face j is old face `perm[j]` (vertices untouched)."
     return mesh.copy(faces=mesh.faces[_as_permutation(perm, mesh.n_faces, "face perm")])
 
-# %% ../nbs/02a_data.ipynb #108831f1
-def as_p2p(p2p, n_source:int, n_target:int, name:str="gt") -> np.ndarray:
+# %% ../nbs/02a_data.ipynb #c7d5d88d
+def as_p2p(p2p, n_source:int, n_target:int, name:str="gt", source:str="source", target:str="target") -> np.ndarray:
     "A point-to-point map source→target as an int64 array (n_source,) of target indices; raises ShapeError if it is not one."
     try: a = np.asarray(p2p)
     except Exception as e:
         raise ShapeError(f"{name} must be an integer array of target vertex indices, got {type(p2p).__name__} ({e}).") from None
     if a.ndim == 2 and 1 in a.shape: a = a.reshape(-1)       # a column or row vector from a text file
     if a.ndim != 1 or a.shape[0] != n_source:
-        raise ShapeError(f"{name} has shape {a.shape} but the source has {n_source} vertices: a map source -> target "
+        raise ShapeError(f"{name} has shape {a.shape} but the {source} has {n_source} vertices: a map source -> target "
                          f"holds one target index per source vertex, shape ({n_source},).")
     if a.dtype == bool or not (np.issubdtype(a.dtype, np.integer) or np.issubdtype(a.dtype, np.floating)):
         raise ShapeError(f"{name} must hold integer target vertex indices, got dtype {a.dtype}.")
@@ -324,8 +324,9 @@ def as_p2p(p2p, n_source:int, n_target:int, name:str="gt") -> np.ndarray:
     a = a.astype(np.int64)
     lo, hi = (int(a.min()), int(a.max())) if a.size else (0, 0)
     if lo < 0 or hi >= n_target:
-        hint = " It looks 1-based (MATLAB): subtract 1." if lo >= 1 and hi == n_target else ""
-        raise ShapeError(f"{name} holds target indices in [{lo}, {hi}] but the target has {n_target} vertices "
+        hint = (" It looks 1-based (MATLAB): subtract 1." if lo >= 1 and hi == n_target
+                else " Is the map reversed (target -> source)?" if lo >= 0 else "")
+        raise ShapeError(f"{name} holds target indices in [{lo}, {hi}] but the {target} has {n_target} vertices "
                          f"(valid: 0..{n_target - 1}).{hint}")
     return a
 

@@ -117,17 +117,20 @@ def strip_graph(mesh:TriMesh, depth:int=4, block:int=4096) -> sp.csr_matrix:
     i, j = key[first] // n, key[first] % n
     return sp.csr_matrix((np.r_[w, w], (np.r_[i, j], np.r_[j, i])), shape=(n, n))
 
-# %% ../nbs/06_evaluation.ipynb #ec66abdf
+# %% ../nbs/06_evaluation.ipynb #cde397a1
+def _cached(store:dict, key, make, size:int):
+    "`store[key]`, built by `make()` on a miss; the oldest entry is dropped beyond `size` entries."
+    if key not in store:
+        value = make()
+        if len(store) >= size: store.pop(next(iter(store)))
+        store[key] = value
+    return store[key]
+
 _GRAPHS: dict = {}
 
 def _graph(mesh:TriMesh, depth:int=4) -> sp.csr_matrix:
     "The strip graph of `mesh`, cached for the last four (mesh, depth) pairs."
-    key = (mesh.key, int(depth))
-    if key not in _GRAPHS:
-        G = strip_graph(mesh, depth)
-        if len(_GRAPHS) >= 4: _GRAPHS.pop(next(iter(_GRAPHS)))
-        _GRAPHS[key] = G
-    return _GRAPHS[key]
+    return _cached(_GRAPHS, (mesh.key, int(depth)), lambda: strip_graph(mesh, depth), 4)
 
 def geodesic_distances(mesh:TriMesh, sources, targets=None, depth:int=4) -> np.ndarray:
     "Geodesic distances (len(sources), n), or (len(sources), len(targets)), by Dijkstra on the strip graph; inf across components."
@@ -355,7 +358,7 @@ class _Level:
             out[k:k + step] = seg
         return out
 
-# %% ../nbs/06_evaluation.ipynb #161889c8
+# %% ../nbs/06_evaluation.ipynb #74c3af7b
 class _PairIndex:
     "What pair queries on one target mesh reuse: its strip graph, edge length, area and global landmark fields."
     n_global = 64          # global landmarks ~sqrt(area / 64) apart
@@ -409,12 +412,7 @@ _INDEX: dict = {}
 
 def _pair_index(mesh:TriMesh, depth:int) -> _PairIndex:
     "The `_PairIndex` of `mesh`, cached for the last two (mesh, depth) pairs."
-    key = (mesh.key, int(depth))
-    if key not in _INDEX:
-        idx = _PairIndex(mesh, depth)
-        if len(_INDEX) >= 2: _INDEX.pop(next(iter(_INDEX)))
-        _INDEX[key] = idx
-    return _INDEX[key]
+    return _cached(_INDEX, (mesh.key, int(depth)), lambda: _PairIndex(mesh, depth), 2)
 
 # %% ../nbs/06_evaluation.ipynb #457d810b
 def _hub_pairs(mesh, src, dst, d, depth, min_pairs:int=64, max_hubs:int=256):
