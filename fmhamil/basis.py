@@ -12,8 +12,8 @@ import numpy as np
 from .errors import ShapeError, as_vertex_array
 
 # %% auto #0
-__all__ = ['POTENTIALS', 'NORMALIZATIONS', 'Basis', 'eigensolve', 'cache_dir', 'lbo_basis', 'hamiltonian_potential',
-           'participation', 'hamiltonian_basis', 'ReducedHamiltonian', 'principal_angles']
+__all__ = ['POTENTIALS', 'NORMALIZATIONS', 'Basis', 'lanczos_size', 'eigensolve', 'cache_dir', 'lbo_basis',
+           'hamiltonian_potential', 'participation', 'hamiltonian_basis', 'ReducedHamiltonian', 'principal_angles']
 
 # %% ../nbs/03_basis.ipynb #d12655da
 @dataclass(eq=False)
@@ -71,7 +71,7 @@ class Basis:
         mu = f", mu={self.mu:g}, potential={self.potential_name!r}" if self.kind == "hamiltonian" else ""
         return f"Basis({self.kind}, n={self.n}, k={self.k}{mu})"
 
-# %% ../nbs/03_basis.ipynb #c091a792
+# %% ../nbs/03_basis.ipynb #2dad8a46
 import time
 
 import scipy.linalg
@@ -111,6 +111,12 @@ def _fix_signs(X:np.ndarray, a:np.ndarray) -> np.ndarray:
     return X * np.where(s == 0, 1.0, s)
 
 
+def lanczos_size(k:int, n:int) -> int:
+    "ARPACK's Lanczos basis size for k pairs: 2k + 1 (at least 20). Smaller is faster (the O(n·ncv²) reorthogonalisation dominates) but unsafe."
+    # measured: ncv = 1.25k–1.5k runs 1.3–1.8x faster on david, but on the sphere it silently skips members of the
+    # 9- and 11-fold eigenvalue clusters (residuals stay tiny), so a missing eigenpair would go unnoticed
+    return int(min(n - 1, max(2 * k + 1, 20)))
+
 def eigensolve(W:sp.spmatrix, a:np.ndarray, k:int, potential:np.ndarray|None=None, mu:float=0.0,
                tol:float=1e-8, maxiter:int|None=None):
     "k smallest pairs of (W + mu·A·diag(v)) x = θ A x: (values (k,), vectors (n, k) A-orthonormal, info)."
@@ -135,7 +141,7 @@ def eigensolve(W:sp.spmatrix, a:np.ndarray, k:int, potential:np.ndarray|None=Non
     for arpack_tol in (tol * 1e-2, 0.0):     # 0 = machine precision, a retry when the cheaper run falls short
         try:
             theta, Y = sla.eigsh(S, k=k, sigma=sigma, which="LM", OPinv=OPinv, v0=v0, tol=arpack_tol,
-                                 maxiter=maxiter, ncv=min(n, max(2 * k + 1, 20)))
+                                 maxiter=maxiter, ncv=lanczos_size(k, n))
         except sla.ArpackNoConvergence as e:
             raise ConvergenceError(f"the eigensolver found only {len(e.eigenvalues)} of {k} eigenpairs before maxiter; "
                                    "raise maxiter, ask for fewer functions, or check the mesh with fmhamil.mesh.check_mesh.") from None

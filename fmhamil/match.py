@@ -123,14 +123,14 @@ class Correspondence:
         return (f"Correspondence(n_source={len(self.p2p)}, C {tuple(self.C.shape)}, basis={self.params.get('basis')!r}, "
                 f"refine={self.params.get('refine')!r}; {t})")
 
-# %% ../nbs/05b_match.ipynb #5b115dac
+# %% ../nbs/05b_match.ipynb #b268f628
 PROTOCOLS = {
     "paper": dict(basis="lbo", k=100, mu=5000.0, potential="gaussian", normalize="minmax", descriptors="hks+wks",
                   n_descr=100, n_keep=None, alpha=1e-1, w_dcomm=0.0, w_orient=0.0, solver="gd", refine="icp",
                   k_final=100, orientation="none", samples=None, maxiter=5000),
     "default": dict(basis="lbo", k=50, mu=5000.0, potential="gaussian", normalize="minmax", descriptors="hks+wks",
                     n_descr=100, n_keep=40, alpha=1e-1, w_dcomm=1e-1, w_orient=1e-1, solver="lbfgs", refine="zoomout",
-                    k_final=100, orientation="auto", samples=2000, maxiter=5000),
+                    k_final=150, orientation="auto", samples=2000, maxiter=5000),
 }
 BASES = ("lbo", "hamiltonian", "cmm")
 REFINEMENTS = ("zoomout", "icp", "none")
@@ -142,6 +142,7 @@ def _options(protocol:str, overrides:dict) -> dict:
     if protocol not in PROTOCOLS: raise OptionError(f"unknown protocol {protocol!r}; use one of {tuple(PROTOCOLS)}.")
     p = dict(PROTOCOLS[protocol])
     p.update({k: v for k, v in overrides.items() if v is not None})
+    if isinstance(p["samples"], str) and p["samples"] == "all": p["samples"] = None   # None means "the preset's"
     for key, allowed in (("basis", BASES), ("refine", REFINEMENTS), ("orientation", ORIENTATIONS), ("solver", SOLVERS)):
         if p[key] not in allowed: raise OptionError(f"unknown {key} {p[key]!r}; use one of {allowed}.")
     if isinstance(p["descriptors"], str) and p["descriptors"] not in DESCRIPTOR_KINDS:

@@ -114,7 +114,7 @@ def knn(X, Y, return_distance:bool=False, method:str="auto", chunk:int=512):
     if not return_distance: return idx
     return idx, np.linalg.norm(X - Y[idx], axis=1)        # recomputed directly: exact also for tiny distances
 
-# %% ../nbs/05a_pointmap.ipynb #6e5e7eec
+# %% ../nbs/05a_pointmap.ipynb #d7a3b495
 def _basis_arrays(B, name:str) -> tuple[np.ndarray, np.ndarray]:
     "(vectors (n, k), mass (n,)) of a `Basis` (anything with `.vectors` and `.mass`)."
     V, a = getattr(B, "vectors", None), getattr(B, "mass", None)
@@ -172,8 +172,8 @@ def _embedded_nn(C:np.ndarray, X:np.ndarray, Y:np.ndarray, space:str, method:str
     if space == "target": return knn(X[:, :k_s] @ C.T, Y[:, :k_t], method=method)
     return knn(X[:, :k_s], Y[:, :k_t] @ C, method=method)
 
-def fmap_to_p2p(C, Bs, Bt, space:str="target", method:str="auto") -> np.ndarray:
-    "The point map p2p (n_s,) int64 of a functional map `C` (k_t, k_s): p2p[i] = the row of Φ_t nearest to Φ_s[i]·Cᵀ (`space='target'`)."
+def fmap_to_p2p(C, Bs, Bt, space:str="source", method:str="auto") -> np.ndarray:
+    "The point map p2p (n_s,) int64 of a functional map `C` (k_t, k_s): p2p[i] = the target vertex j whose row Φ_t[j]·C is nearest to Φ_s[i] (`space='source'`; 'target': Φ_t[j] nearest to Φ_s[i]·Cᵀ)."
     Vs, _ = _basis_arrays(Bs, "Bs"); Vt, _ = _basis_arrays(Bt, "Bt")
     C = _as_fmap(C, Vs.shape[1], Vt.shape[1])
     return _embedded_nn(C, Vs, Vt, space, method)
@@ -232,13 +232,13 @@ class _Sampled:
         "The final map of all source vertices onto all target vertices."
         return _embedded_nn(C, self.Vs, self.Vt, space, method)
 
-# %% ../nbs/05a_pointmap.ipynb #a4916935
+# %% ../nbs/05a_pointmap.ipynb #5e6af3d3
 def _procrustes(M:np.ndarray) -> np.ndarray:
     "The (semi-)orthogonal matrix nearest to M in the Frobenius norm: U Vᵀ of its SVD."
     U, _, Vt = np.linalg.svd(M, full_matrices=False)
     return U @ Vt
 
-def icp_refine(C, Bs, Bt, n_iter:int=10, tol:float=1e-3, samples=None, seed:int=0, space:str="target",
+def icp_refine(C, Bs, Bt, n_iter:int=10, tol:float=1e-3, samples=None, seed:int=0, space:str="source",
                method:str="auto") -> tuple[np.ndarray, np.ndarray, dict]:
     "Orthogonal ICP refinement of `C` (k_t, k_s) (Ovsjanikov et al. 2012, §6.2): (C, p2p (n_s,), info)."
     t0 = time.perf_counter()
