@@ -109,7 +109,6 @@ def test_demo_end_to_end(tmp_path):
         assert png[:8] == b"\x89PNG\r\n\x1a\n" and len(png) > 1000, name
     html = (tmp_path / "report.html").read_text()
     assert html.count('src="data:image/png;base64,') == 4 and "Hamiltonian" in html   # self-contained
-    assert res["seconds"] < 60
 
 
 # ---- match and evaluate in process ----

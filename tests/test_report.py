@@ -361,21 +361,16 @@ def test_wolf_texture_and_heatmap(data_dir, tmp_path):
     perm = np.random.default_rng(0).permutation(t.n_vertices)                     # renumber the target: gt follows
     t2 = t.copy(vertices=t.vertices[perm], faces=np.argsort(perm)[t.faces]); gt2 = np.argsort(perm)
     assert np.array_equal(texture_transfer(s, t2, gt2, faces=False)[gt2], texture_colors(s, texture_uv(s), faces=False))
-    t0 = time.perf_counter()
     fig = error_heatmap_figure(s, np.linspace(0, 0.3, s.n_vertices), path=tmp_path / "wolf.png")
-    assert time.perf_counter() - t0 < 10
     img = pixels(fig)
     assert len(np.unique(img.reshape(-1, 3), axis=0)) > 100
 
 
-def test_david_renders_fast(data_dir):
+def test_david_renders(data_dir):      # the render time is a benchmark (bench/bench_report.py), not a test
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         m = load_mesh(data_dir / "tosca" / "david0.off")
-    t0 = time.perf_counter()
     ax = render_mesh(m, m.vertices[:, 2])
     figure_png(ax.figure, dpi=100)
-    el = time.perf_counter() - t0
-    assert el < 10, f"david rendered in {el:.1f} s"                              # ~1.3 s measured; the bound allows a loaded machine
     img = pixels(ax.figure)
     assert ((img != 255).any(-1)).mean() > 0.05
