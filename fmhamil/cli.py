@@ -18,7 +18,7 @@ from .errors import ConvergenceError, DataNotFoundError, FmhamilError, OptionErr
 
 # %% auto #0
 __all__ = ['MAP_SUFFIXES', 'NORMALIZATION', 'DEMO_LABELS', 'progress', 'say', 'read_map', 'write_map_txt', 'cmd_info',
-           'cmd_basis', 'cmd_match', 'cmd_evaluate', 'cmd_table1', 'cmd_demo', 'build_parser', 'main']
+           'cmd_basis', 'cmd_match', 'cmd_evaluate', 'cmd_table1', 'cmd_sweep', 'cmd_demo', 'build_parser', 'main']
 
 # %% ../nbs/09_cli.ipynb #45053f1d
 def progress(iterable=None, total:int|None=None, desc:str="", quiet:bool=False):
@@ -229,6 +229,25 @@ def cmd_table1(args) -> dict:
         print(f"wrote {', '.join(out['files'])}")
     return out
 
+# %% ../nbs/09_cli.ipynb #efe14072
+def _csv_list(s:str, what:str) -> list[str]:
+    items = [x.strip() for x in str(s).split(",") if x.strip()]
+    if not items: raise OptionError(f"--{what} is empty; give a comma-separated list, e.g. --{what} {dict(basis='lbo,hamiltonian', mu='10,100', potential='gaussian').get(what, 'a,b')}.")
+    return items
+
+def cmd_sweep(args) -> dict:
+    "Sweep pairs x settings on Dask into the CSV --out (resumable); prints a per-setting summary."
+    from fmhamil.batch import settings_grid, sweep
+    try: mus = [float(m) for m in _csv_list(args.mu, "mu")]
+    except ValueError: raise OptionError(f"--mu must be comma-separated numbers, got {args.mu!r}.") from None
+    settings = settings_grid(_csv_list(args.basis, "basis"), mus, _csv_list(args.potential, "potential"))
+    res = sweep(args.pairs, settings, args.out, args.protocol, dict(k=args.k, k_final=args.k_final, refine=args.refine),
+                data_dir=args.data, scheduler=args.scheduler, n_workers=args.workers, threads_per_worker=args.threads,
+                resume=not args.restart, reuse=not args.naive, cache=None if args.cache else False,
+                progress=not args.quiet and sys.stderr.isatty())
+    if not args.json: print(res.format())
+    return res.to_dict()
+
 # %% ../nbs/09_cli.ipynb #3c05f18c
 DEMO_LABELS = {"lbo": "LBO", "hamiltonian": "Hamiltonian"}
 
@@ -300,7 +319,7 @@ def cmd_demo(args) -> dict:
               + ", ".join(Path(f).name for f in files[3:]))
     return res
 
-# %% ../nbs/09_cli.ipynb #ad0ffdc0
+# %% ../nbs/09_cli.ipynb #e170a8e2
 def _common(parser, top:bool=False) -> None:
     "--json and --quiet; on the subcommands they default to 'not given', so either position works."
     kw = {} if top else dict(default=argparse.SUPPRESS)
@@ -367,12 +386,31 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--quiet", action="store_true", default=argparse.SUPPRESS, help="no progress bars or progress lines, no warnings")
     t.add_argument("--cache", action="store_true", help="use the on-disk basis cache (default: each basis computed once per run)")
     t.set_defaults(func=cmd_table1)
+    w = sub.add_parser("sweep", help="parameter sweep on Dask: pairs x bases x mu x potentials, one CSV row each (resumable)",
+                       description="Rows go to --out as they finish; rerunning on the same --out skips the finished rows.")
+    w.add_argument("--pairs", default="intra-class", help="'intra-class' (all ordered pairs of one class in --data) or a file of 'source target [gt]' lines")
+    w.add_argument("--data", default=None, help="data folder (default: ../shared/data or $FMHAMIL_DATA); relative paths of a pair file are read from it")
+    w.add_argument("--basis", default="lbo,hamiltonian", help="comma-separated subset of lbo,hamiltonian,cmm (default lbo,hamiltonian)")
+    w.add_argument("--mu", default="5000", help="comma-separated weights of the potential, e.g. 0,10,100,1000 (default 5000)")
+    w.add_argument("--potential", default="gaussian", help="comma-separated: gaussian, abs_gaussian, mean, abs_mean (default gaussian)")
+    w.add_argument("--protocol", choices=["default", "paper"], default="default")
+    w.add_argument("-k", type=_positive_int, default=None, help="functions in the fit (preset: default 50, paper 100)")
+    w.add_argument("--k-final", type=_positive_int, default=None, help="functions after ZoomOut (preset 150)")
+    w.add_argument("--refine", choices=["icp", "zoomout", "none"], default=None, help="preset: default zoomout, paper icp")
+    w.add_argument("--out", required=True, help="results CSV, one row per pair x setting (appended as rows finish)")
+    w.add_argument("--scheduler", default=None, metavar="ADDRESS", help="run on this Dask scheduler (e.g. tcp://host:8786) instead of a local cluster")
+    w.add_argument("--workers", type=_positive_int, default=2, help="local cluster: worker processes (default 2)")
+    w.add_argument("--threads", type=_positive_int, default=1, help="local cluster: threads per worker (default 1)")
+    w.add_argument("--restart", action="store_true", help="start the table anew instead of resuming it")
+    w.add_argument("--naive", action="store_true", help="compute every row from scratch (no shared per-shape tasks): the baseline")
+    w.add_argument("--cache", action="store_true", help="also use the on-disk basis cache")
+    w.set_defaults(func=cmd_sweep)
     d = sub.add_parser("demo", help="the main job on the embedded synthetic pair: LBO vs Hamiltonian maps, errors, figures")
     d.add_argument("--out", default="fmhamil_demo", help="output folder (default: fmhamil_demo)")
     d.add_argument("--n-vertices", type=int, default=3000)
     d.add_argument("--seed", type=int, default=0)
     d.set_defaults(func=cmd_demo)
-    for s in (i, b, m, e, d): _common(s)
+    for s in (i, b, m, e, w, d): _common(s)
     return p
 
 def main(argv=None) -> int:
