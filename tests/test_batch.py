@@ -205,3 +205,24 @@ def test_results_file_rejects_another_table(tmp_path):
     (tmp_path / "x.csv").write_text("a,b,c\n1,2,3\n")
     with pytest.raises(OptionError, match="not a results table"): ResultsFile(tmp_path / "x.csv")
     assert len(read_results(ResultsFile(tmp_path / "x.csv", resume=False).path)) == 0
+
+
+def test_cli_sweep_on_an_existing_cluster(wolf, data_dir, tmp_path):
+    "`fmhamil sweep --scheduler ADDRESS` runs unchanged on a cluster started elsewhere (a scheduler + 2 worker processes here): same rows as the in-process sweep."
+    from distributed import LocalCluster
+    pairs = tmp_path / "pairs.txt"
+    pairs.write_text("tosca/wolf0.off tosca/wolf2.off\n")
+    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster:
+        r = subprocess.run([EXE, "sweep", "--data", str(data_dir), "--pairs", str(pairs), "--basis", "lbo", "--refine", "none",
+                            "--out", str(tmp_path / "remote.csv"), "--scheduler", cluster.scheduler_address, "--json", "--quiet"],
+                           capture_output=True, text=True, timeout=300)
+        assert r.returncode == 0, r.stderr
+        info = cluster.scheduler_info["workers"]
+        workers = {str(w.get("name")) for w in info.values()} | set(info)
+    res = json.loads(r.stdout)
+    assert res["computed"] == 1 and res["failed"] == 0
+    (row,) = read_results(tmp_path / "remote.csv")
+    assert row["status"] == "ok" and row["worker"] in workers              # computed on that cluster's workers
+    C = match(load_mesh(wolf.source), load_mesh(wolf.target), **OPTS)
+    s = summary(geodesic_error(load_mesh(wolf.target), C.p2p, np.arange(C.p2p.size)))
+    assert all(close(row[m], s[m]) for m in METRICS)
