@@ -20,7 +20,7 @@ from .mesh import TriMesh, vertex_normals
 # %% auto #0
 __all__ = ['color_limits', 'scalar_colors', 'colorbar_html', 'look_at_quaternion', 'camera_for', 'MeshView', 'ViewRow']
 
-# %% ../nbs/01a_viz.ipynb #8c69c69e
+# %% ../nbs/01a_viz.ipynb #b1442210
 def _colormap(cmap) -> Colormap:
     if isinstance(cmap, Colormap): return cmap
     try: return colormaps[cmap]
@@ -33,12 +33,15 @@ def color_limits(values, vmin:float|None=None, vmax:float|None=None, symmetric:b
     fin = v[np.isfinite(v)]
     if symmetric and vmin is None and vmax is None and fin.size:
         m = float(np.abs(fin).max()); vmin, vmax = -m, m
-    lo = (float(fin.min()) if fin.size else 0.0) if vmin is None else float(vmin)
-    hi = (float(fin.max()) if fin.size else 1.0) if vmax is None else float(vmax)
+    try:
+        lo = (float(fin.min()) if fin.size else 0.0) if vmin is None else float(vmin)
+        hi = (float(fin.max()) if fin.size else 1.0) if vmax is None else float(vmax)
+    except (TypeError, ValueError):
+        raise OptionError(f"vmin and vmax must be numbers, got {vmin!r} and {vmax!r}.") from None
     if not (np.isfinite(lo) and np.isfinite(hi)): raise OptionError(f"vmin and vmax must be finite, got {lo} and {hi}.")
     if hi <= lo:
-        if vmin is None and vmax is None: hi = lo + 1.0
-        else: raise OptionError(f"vmin ({lo}) must be smaller than vmax ({hi}).")
+        if vmin is None and vmax is None: hi = lo + 1.0          # constant values: one colour, the bottom of the map
+        else: raise OptionError(f"vmin ({lo}) must be smaller than vmax ({hi}); pass an interval of colour values.")
     return lo, hi
 
 def scalar_colors(values, cmap="viridis", vmin:float|None=None, vmax:float|None=None) -> np.ndarray:
