@@ -224,6 +224,13 @@ def ratio_row(label, f, p):
             f" {q(f['evaluation'], p['evaluation'])[1:]} {q(f['peak_rss_mb'], p['peak_rss_mb'])[1:]}")
 
 
+def save_json(path, env, results):
+    path = Path(path); path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(json.dumps(dict(env=env, results=results), indent=1, default=float))
+    os.replace(tmp, path)
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--pairs", default=DEFAULT_PAIRS)
@@ -268,26 +275,27 @@ def main(argv=None):
             t0 = time.perf_counter(); prepare_synthetic(pair, work)
             print(f"\n[{pair}: generated in {time.perf_counter() - t0:.1f} s]" if time.perf_counter() - t0 > 0.5 else "", end="")
         n = n_vertices(pair, work)
-        rows = [("fmhamil", launch("fmhamil", "default", pair, work, args.timeout))]
+        print(f"\n{pair} ({n} vertices)")
+        print(f"  {'run':<14} {'mean':>7} {'<=0.1':>7} " + " ".join(f"{k[:8]:>8}" for k in STAGES)
+              + f" {'total':>8} {'cpu':>8} {'eval':>7} {'peakMB':>7}", flush=True)
+        rows = []
+        def add(label, r):                     # print each run as it ends, and keep the JSON file current
+            r["label"] = label; rows.append((label, r)); results.append(r)
+            print(fmt_row(label, r), flush=True)
+            if args.json: save_json(args.json, env, results)
+        add("fmhamil", launch("fmhamil", "default", pair, work, args.timeout))
         for s in settings:
             if n > args.pyfm_max_n:
                 est = ""
                 if s in largest_pyfm:
                     n0, t0_ = largest_pyfm[s]
                     est = f"; its {n0}-vertex run took {t0_:.0f} s, x(n/n0)^2 ~ {t0_ * (n / n0) ** 2 / 60:.0f} min here"
-                rows.append((f"pyFM {s}", dict(lib="pyFM", setting=s, pair=pair,
-                                               skipped=f"skipped: {n} vertices > --pyfm-max-n {args.pyfm_max_n}{est}")))
+                add(f"pyFM {s}", dict(lib="pyFM", setting=s, pair=pair,
+                                      skipped=f"skipped: {n} vertices > --pyfm-max-n {args.pyfm_max_n}{est}"))
                 continue
             r = launch("pyFM", s, pair, work, args.timeout)
             if "error" not in r and n >= largest_pyfm.get(s, (0, 0))[0]: largest_pyfm[s] = (n, r["total"])
-            rows.append((f"pyFM {s}", r))
-        n_s = rows[0][1].get("n_source", n)
-        print(f"\n{pair} ({n_s} vertices)")
-        print(f"  {'run':<14} {'mean':>7} {'<=0.1':>7} " + " ".join(f"{k[:8]:>8}" for k in STAGES)
-              + f" {'total':>8} {'cpu':>8} {'eval':>7} {'peakMB':>7}")
-        for label, r in rows:
-            print(fmt_row(label, r))
-            r["label"] = label; results.append(r)
+            add(f"pyFM {s}", r)
         for label, r in rows[1:]:
             line = ratio_row(f"fm/{label[5:]}", rows[0][1], r)
             if line: print(line)
@@ -295,8 +303,7 @@ def main(argv=None):
     print(f"\n(ratio rows: mean error fmhamil/pyFM, difference in % within 0.1, then time and memory fmhamil/pyFM; "
           f"total = wall seconds of all stages but the evaluation, cpu = CPU seconds of the same, all threads)\nbench wall time {time.perf_counter() - t_start:.0f} s, load average at end {os.getloadavg()[0]:.1f}")
     if args.json:
-        Path(args.json).parent.mkdir(parents=True, exist_ok=True)
-        Path(args.json).write_text(json.dumps(dict(env=env, results=results), indent=1, default=float))
+        save_json(args.json, env, results)
         print(f"wrote {args.json}")
 
 

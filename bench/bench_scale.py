@@ -38,6 +38,12 @@ from bench_pyfm import git_state, prepare_synthetic, rss_mb, source_hash  # noqa
 
 STAGES = ("operators", "bases", "eigen", "descriptors", "fit", "orientation", "refine", "conversion", "evaluation")
 FIT_STAGES = tuple(s for s in STAGES if s != "eigen")
+MATCH_STAGES = ("bases", "descriptors", "fit", "orientation", "refine", "conversion")   # 'sum': what match() does
+
+
+def match_sum(st: dict) -> float:
+    "Seconds of the stages match() runs (bases include their own W, A: 'operators' and 'eigen' are not added again)."
+    return sum(st[s] for s in MATCH_STAGES)
 TARGET_TIME, TARGET_MB = 180.0, 8 * 1024
 
 
@@ -160,16 +166,17 @@ def main(argv=None):
         row = dict(n=r0["n"], stages=st, accuracy=r0["accuracy"], peak_rss_mb=max(r["peak_rss_mb"] for r in ok),
                    peak_rss_match_mb=max(r["peak_rss_match_mb"] for r in ok), runs=runs)
         rows.append(row)
-        tot = sum(st[s] for s in FIT_STAGES if s != "evaluation")
+        tot = match_sum(st)
         print(f"{row['n']:>7} " + " ".join(f"{st[s]:8.2f}" for s in STAGES)
               + f" {tot:8.2f} {row['accuracy']['mean']:7.4f} {100 * row['accuracy']['at_0.1']:5.1f}% {row['peak_rss_mb']:7.0f}")
         sys.stdout.flush()
     good = [r for r in rows if "error" not in r]
     exps = {}
+    print("(sum = bases + descriptors + fit + orientation + refine + conversion, i.e. match() without evaluation)")
     print("\ngrowth exponent b (t ~ n^b, least squares on log-log):")
     print(f"  {'stage':<12} {'all n':>7} {'n>=25k':>7}   seconds at the largest n")
     for s in FIT_STAGES + ("sum",):
-        val = (lambda r: sum(r["stages"][x] for x in FIT_STAGES if x != "evaluation")) if s == "sum" else (lambda r: r["stages"][s])
+        val = (lambda r: match_sum(r["stages"])) if s == "sum" else (lambda r: r["stages"][s])
         ns, ts = [r["n"] for r in good], [val(r) for r in good]
         big = [(a, b) for a, b in zip(ns, ts) if a >= 25000]
         e_all = exponent(ns, ts); e_big = exponent(*zip(*big)) if len(big) >= 2 else None
