@@ -1,5 +1,5 @@
 """Tests of fmhamil.viz: colours, colour bar, camera, MeshView buffers (float32, only the colour buffer changes
-on recolouring), ViewRow's shared camera, bad inputs, and the update time on a 52k-vertex mesh."""
+on recolouring), ViewRow's linked cameras, bad inputs, and the update time on a 52k-vertex mesh."""
 
 import numpy as np
 import pytest
@@ -93,12 +93,30 @@ def test_set_vertices(sphere):
     assert np.allclose(np.linalg.norm(v.normal.array, axis=1), 1, atol=1e-5)
 
 
-def test_viewrow_shared_camera(sphere):
-    row = ViewRow([sphere, torus()], values=[sphere.vertices[:, 0], None], titles=["a", "b"], cmap=["viridis", "magma"])
-    assert row[0].camera is row[1].camera is row.camera
-    assert {id(v.controls.controlling) for v in row.views} == {id(row.camera)}
+def test_viewrow_linked_cameras(sphere):
+    row = ViewRow([sphere, torus(), icosphere(1)], values=[sphere.vertices[:, 0], None, None], titles=["a", "b", "c"],
+                  cmap=["viridis", "magma", "viridis"])
+    # one camera per view, each a child of its own view's scene only (a three.js object has one parent: a camera shared by
+    # several scenes is not updated when another scene is drawn, and the dragged view stayed stale in the browser)
+    assert row.cameras[0] is row.camera and len({id(c) for c in row.cameras}) == 3
+    for v, cam in zip(row.views, row.cameras):
+        assert v.camera is cam and v.renderer.camera is cam and v.controls.controlling is cam and cam in v.scene.children
+        assert all(cam not in w.scene.children for w in row.views if w is not v)
+        assert len(cam.children) == 1 and cam.position == row.camera.position and cam.quaternion == row.camera.quaternion
+    assert len({id(c.children[0]) for c in row.cameras}) == 3                      # a head light in every scene
+    # each canvas has one OrbitControls per camera of the row, its own camera's first; no two renderers share a controls
+    for v, cs in zip(row.views, row.controls):
+        assert v.renderer.controls == cs and cs[0] is v.controls
+        assert sorted(id(c.controlling) for c in cs) == sorted(id(c) for c in row.cameras)
+    assert len({id(c) for cs in row.controls for c in cs}) == 9
+    # the pivots (targets) are linked to the first view's own controls; the cameras' poses are not linked
+    hub = row[0].controls
+    assert {id(l.target[0]) for l in row.links} == {id(c) for cs in row.controls for c in cs if c is not hub}
+    assert all(l.source == (hub, "target") and l.target[1] == "target" for l in row.links)
+    one = ViewRow([sphere])
+    assert one.links == [] and one.controls == [[one[0].controls]]
     assert row[0].values is not None and row[1].values is None and row[0].cmap == "viridis"
-    assert len(row.widget.children) == 2
+    assert len(row.widget.children) == 3
 
 
 def test_update_52k_replaces_only_the_colour_buffer():      # its speed: bench/bench_viz.py

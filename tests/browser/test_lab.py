@@ -1,6 +1,6 @@
 """The Getting-started tutorial in a real browser: JupyterLab runs it in headless Chromium (WebGL on SwiftShader);
-every 3D view must have rendered (a non-blank canvas with varied colours), and moving a slider in the page must
-change the picture. Screenshots go to build/browser/ (or $FMHAMIL_BROWSER_OUT)."""
+every 3D view must have rendered (a non-blank canvas with varied colours), dragging the first view must turn it and
+its neighbour in the row, and moving a slider in the page must change the picture. Screenshots go to build/browser/ (or $FMHAMIL_BROWSER_OUT)."""
 import io
 import shutil
 import time
@@ -45,6 +45,32 @@ def shot(locator, path) -> np.ndarray:
     return picture(locator.screenshot(path=str(path)))
 
 
+def drag_check(page, views, artifacts, prefix: str, i: int = 0, j: int = 1) -> dict:
+    """Drag view `i` sideways and compare screenshots of it and of its row neighbour `j` (views 0 and 1 are the tutorial's
+    first `ViewRow`, source and target, whose cameras turn together) before and after; returns the mean changes and the stats."""
+    v0, v1 = views.nth(i), views.nth(j)
+    before = shot(v0, artifacts / f"{prefix}_drag_before.png")
+    other_before = shot(v1, artifacts / f"{prefix}_other_before.png")
+    v0.scroll_into_view_if_needed()
+    b = v0.bounding_box()
+    x, y = b["x"] + b["width"] / 2, b["y"] + b["height"] / 2
+    page.mouse.move(x, y); time.sleep(1.5)            # hovering a frozen view (an <img>) gives it a live renderer
+    page.mouse.down(); page.mouse.move(x + 80, y + 10, steps=8); page.mouse.up()
+    time.sleep(2)
+    after = shot(v0, artifacts / f"{prefix}_drag_after.png")
+    other_after = shot(v1, artifacts / f"{prefix}_other_after.png")
+    return dict(dragged=float(np.abs(after - before).max(-1).mean()), neighbour=float(np.abs(other_after - other_before).max(-1).mean()),
+                dragged_after=rendered(after), neighbour_after=rendered(other_after))
+
+
+def assert_drag_turns_row(d: dict, where: str):
+    "Both the dragged view and its neighbour must show the turned camera, and still show a mesh."
+    for key in ("dragged", "neighbour"):
+        assert d[key] > 0.005, f"{where}: after the drag the {key} view did not change (mean change {d[key]:.4f}): {d}"
+        s = d[f"{key}_after"]
+        assert s["foreground"] > 0.02 and s["std"] > 0.01 and s["colours"] >= 8, f"{where}: the {key} view looks blank after the drag: {s}"
+
+
 def test_tutorial_in_jupyterlab(lab, browser, artifacts):
     shutil.copy(NOTEBOOK, lab["root"] / "tutorial.ipynb")
     page = browser.new_page()
@@ -74,6 +100,8 @@ def test_tutorial_in_jupyterlab(lab, browser, artifacts):
         s = rendered(shot(views.nth(i), artifacts / f"lab_view{i:02d}.png"))
         stats.append(s)
         assert s["foreground"] > 0.02 and s["std"] > 0.01 and s["colours"] >= 8, f"view {i} looks blank: {s}"
+    # drag the first view of the first row: it and its neighbour must both turn
+    drag = drag_check(page, views, artifacts, "lab")
     # move the basis explorer's index slider in the page; the Hamiltonian view must change
     box = page.locator(".widget-vbox", has=page.locator(".widget-slider", has_text="index i")).last
     ham = box.locator(VIEWS).nth(2)
@@ -86,7 +114,8 @@ def test_tutorial_in_jupyterlab(lab, browser, artifacts):
     diff = float(np.abs(after - before).max(-1).mean())
     label = box.locator(".widget-slider", has_text="index i").locator(".widget-readout").inner_text()
     (artifacts / "lab_result.txt").write_text(f"run all: {run_s:.1f} s\nviews: {n}\nstats: {stats}\nslider readout after: {label}\n"
-                                             f"mean abs change of the Hamiltonian view: {diff:.4f}\npage errors: {errors}\n")
+                                             f"mean abs change of the Hamiltonian view: {diff:.4f}\ndrag: {drag}\npage errors: {errors}\n")
     assert label.strip() != "3", "the slider did not move"
     assert diff > 0.005, f"moving the slider did not change the picture (mean change {diff:.4f})"
+    assert_drag_turns_row(drag, "JupyterLab")
     page.close()

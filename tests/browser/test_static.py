@@ -1,12 +1,12 @@
 """The static HTML export of the tutorial (static_export.py: embedded widget state, widget JavaScript from npm in a
 local folder) opened from file:// in headless Chromium with every non-local request blocked: the 3D views render
-from the embedded state alone, and dragging one view turns the row's shared camera."""
+from the embedded state alone, and dragging one view of a row turns the row's linked cameras: the dragged view and its
+neighbour both redraw."""
 import time
 
-import numpy as np
 import pytest
 
-from test_lab import VIEWS, picture, rendered, shot
+from test_lab import VIEWS, assert_drag_turns_row, drag_check, rendered, shot
 
 pytestmark = pytest.mark.browser
 
@@ -36,24 +36,11 @@ def test_static_export_renders_offline(exported, browser, artifacts):
         s = rendered(shot(views.nth(i), artifacts / f"static_view{i:02d}.png"))
         stats.append(s)
         assert s["foreground"] > 0.02 and s["std"] > 0.01 and s["colours"] >= 8, f"static view {i} looks blank: {s}"
-    # drag the first view: the camera turns (OrbitControls run in the page, no kernel needed)
-    v0 = views.nth(0)
-    before = shot(v0, artifacts / "static_drag_before.png")
-    other_before = shot(views.nth(1), artifacts / "static_other_before.png")
-    v0.scroll_into_view_if_needed()
-    b = v0.bounding_box()
-    x, y = b["x"] + b["width"] / 2, b["y"] + b["height"] / 2
-    page.mouse.move(x, y); time.sleep(1.5)            # hovering a frozen view gives it a live renderer
-    page.mouse.down(); page.mouse.move(x + 80, y + 10, steps=8); page.mouse.up()
-    time.sleep(2)
-    after = shot(v0, artifacts / "static_drag_after.png")
-    other_after = shot(views.nth(1), artifacts / "static_other_after.png")
-    d0 = float(np.abs(after - before).max(-1).mean())
-    d1 = float(np.abs(other_after - other_before).max(-1).mean())
+    # drag the first view: the cameras of its row turn (each canvas has OrbitControls on every camera of the row; they run
+    # in the page, no kernel needed); the dragged view and its neighbour must both redraw, and still show the mesh
+    drag = drag_check(page, views, artifacts, "static")
     (artifacts / "static_result.txt").write_text(f"views: {n}\nstats: {stats}\nblocked requests: {blocked}\n"
-                                                f"drag change in view 0: {d0:.4f}, in view 1 (shared camera): {d1:.4f}\n"
-                                                f"page errors: {errors}\n")
-    # the camera is shared: a drag must show in the row. (Seen in headless Chromium: the dragged view's own picture may
-    # stay stale while its neighbour redraws with the turned camera; that is reported, not hidden: see static_result.txt.)
-    assert max(d0, d1) > 0.005, f"dragging did not turn the shared camera (mean change {d0:.4f}, {d1:.4f})"
+                                                f"drag: {drag}\npage errors: {errors}\n")
+    assert_drag_turns_row(drag, "static export")
+    assert not errors, f"the page raised: {errors}"
     page.close()
