@@ -37,7 +37,7 @@ def face_gradient(mesh:TriMesh) -> sp.csr_matrix:
     cols = np.broadcast_to(F[:, :, None], (m, 3, 3))
     return sp.csr_matrix((g.ravel(), (rows.ravel(), cols.ravel())), shape=(3 * m, mesh.n_vertices))
 
-# %% ../nbs/05_fmap.ipynb #967e64b9
+# %% ../nbs/05_fmap.ipynb #e64972fc
 _CHUNK_BYTES = 64 * 2 ** 20
 
 def _chunks(d:int, per:int):
@@ -92,14 +92,18 @@ def orientation_operators(mesh:TriMesh, basis:Basis, F, k:int|None=None) -> np.n
     w = np.linalg.norm(N, axis=1)                              # 2|F|
     nrm = N / np.where(w > 0, w, 1.0)[:, None]
     GPhi = (G @ Phi).reshape(m, 3, k)
-    X = np.cross(nrm[:, None, :], (G @ F).reshape(m, 3, -1).transpose(0, 2, 1))   # (m, d, 3): n × ∇f
-    # split each face integral |F|·h between its three vertices: P^T diag(|F|/3), P the (m, n) face-vertex incidence
-    Pt = sp.csr_matrix((np.repeat(w / 6, 3), (mesh.faces.ravel(), np.repeat(np.arange(m), 3))), shape=(n, m))
+    GF = (G @ F).reshape(m, 3, -1)                             # (m, 3, d): ∇f per face
+    # n × ∇f, laid out (d, m, 3) so that each descriptor's field is contiguous
+    X = np.stack([nrm[:, 1, None] * GF[:, 2] - nrm[:, 2, None] * GF[:, 1],
+                  nrm[:, 2, None] * GF[:, 0] - nrm[:, 0, None] * GF[:, 2],
+                  nrm[:, 0, None] * GF[:, 1] - nrm[:, 1, None] * GF[:, 0]], axis=-1).transpose(1, 0, 2).copy()
+    # split each face integral |F|·h between its three vertices: Ψ = Pᵀ diag(|F|/3) Φ... as (m, k) rows Ψ_F = |F|/3 Σ_{v∈F} φ(v)
+    Psi = (w / 6)[:, None] * Phi[mesh.faces].sum(1)
     out = np.empty((F.shape[1], k, k))
     for s in _chunks(F.shape[1], m * k):
-        h = X[:, s] @ GPhi                                     # ⟨n × ∇f, ∇φ_l⟩ per face, (m, c, k)
-        Z = Pt @ h.reshape(m, -1)                              # (n, c·k)
-        out[s] = (Phi.T @ Z).reshape(k, -1, k).transpose(1, 0, 2)
+        # ⟨n × ∇f, ∇φ_l⟩ per face, (m, c, k); einsum, not a batched 3-wide matmul (~8x slower) or a sparse product
+        h = np.einsum("dmc,mck->mdk", X[s], GPhi)
+        out[s] = (Psi.T @ h.reshape(m, -1)).reshape(k, -1, k).transpose(1, 0, 2)
     return out
 
 # %% ../nbs/05_fmap.ipynb #39f3a771
