@@ -37,7 +37,7 @@ def face_gradient(mesh:TriMesh) -> sp.csr_matrix:
     cols = np.broadcast_to(F[:, :, None], (m, 3, 3))
     return sp.csr_matrix((g.ravel(), (rows.ravel(), cols.ravel())), shape=(3 * m, mesh.n_vertices))
 
-# %% ../nbs/05_fmap.ipynb #e64972fc
+# %% ../nbs/05_fmap.ipynb #925dd656
 _CHUNK_BYTES = 64 * 2 ** 20
 
 def _chunks(d:int, per:int):
@@ -97,7 +97,7 @@ def orientation_operators(mesh:TriMesh, basis:Basis, F, k:int|None=None) -> np.n
     X = np.stack([nrm[:, 1, None] * GF[:, 2] - nrm[:, 2, None] * GF[:, 1],
                   nrm[:, 2, None] * GF[:, 0] - nrm[:, 0, None] * GF[:, 2],
                   nrm[:, 0, None] * GF[:, 1] - nrm[:, 1, None] * GF[:, 0]], axis=-1).transpose(1, 0, 2).copy()
-    # split each face integral |F|·h between its three vertices: Ψ = Pᵀ diag(|F|/3) Φ... as (m, k) rows Ψ_F = |F|/3 Σ_{v∈F} φ(v)
+    # split each face integral |F|·h between its three vertices: Ψ (m, k), row F = |F|/3 · Σ_{v∈F} φ(v)
     Psi = (w / 6)[:, None] * Phi[mesh.faces].sum(1)
     out = np.empty((F.shape[1], k, k))
     for s in _chunks(F.shape[1], m * k):
