@@ -1,9 +1,10 @@
 """Eigen-solve and mu-preview timings (issue: spectral bases).
 
-Prints, for each shape, the time of k=100 Laplace-Beltrami pairs by fmhamil's route (shift-invert
-Lanczos on the symmetric-reduced problem with a CHOLMOD factor from cholespy, SuperLU without it)
-and by scipy's default route that pyFM uses (eigsh(W, M=A, sigma=-1e-8) with SuperLU), measured in
-the same run, with the ratio and the residuals; then the reduced-Hamiltonian preview time per mu.
+Prints, for each shape, the wall and CPU time of k=100 Laplace-Beltrami pairs by fmhamil's default route (block
+shift-invert Lanczos on the symmetric-reduced problem with a CHOLMOD factor from cholespy), by fmhamil's ARPACK route
+(method='arpack', the same factor) and by scipy's default route that pyFM uses (eigsh(W, M=A, sigma=-1e-8) with
+SuperLU), interleaved in the same run, with the ratios and the residuals; then the reduced-Hamiltonian preview time
+per mu. CPU time is the steadier figure on a shared machine; OMP_NUM_THREADS=1 compares the work done.
 
     .venv/bin/python bench/bench_basis.py [--shapes wolf0,david0] [--k 100] [--repeat 2]
 """
@@ -15,7 +16,7 @@ import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as sla
 
-from fmhamil.basis import ReducedHamiltonian, eigensolve, hamiltonian_basis, lbo_basis, principal_angles
+from fmhamil.basis import LANCZOS_BLOCK, ReducedHamiltonian, eigensolve, hamiltonian_basis, lbo_basis, principal_angles
 from fmhamil.mesh import find_data_dir, load_mesh, normalize_unit_area
 from fmhamil.operators import mass, stiffness
 
@@ -23,6 +24,12 @@ from fmhamil.operators import mass, stiffness
 def residual(W, a, lam, X):
     R = (W @ X - a[:, None] * X * lam) / np.sqrt(a)[:, None]
     return np.linalg.norm(R, axis=0).max() / np.abs(lam).max()
+
+
+def scipy_route(W, a, k):
+    "pyFM's route: eigsh(W, M=A, sigma=-1e-8) in shift-invert mode, scipy factorising W + 1e-8 A with SuperLU."
+    v0 = np.random.default_rng(0).standard_normal(W.shape[0])
+    return sla.eigsh(W, k=k, M=sp.diags(a), sigma=-1e-8, which="LM", v0=v0)
 
 
 def main():
@@ -37,17 +44,24 @@ def main():
         M = load_mesh(data / "tosca" / f"{name}.off")
         unit, _, _ = normalize_unit_area(M)
         W, a = stiffness(unit), mass(unit)
-        ours, base = [], []
-        for _ in range(args.repeat):      # interleaved, so load changes hit both routes alike
-            t = time.perf_counter(); lam, X, info = eigensolve(W, a, args.k); ours.append(time.perf_counter() - t)
-            v0 = np.random.default_rng(0).standard_normal(M.n_vertices)
-            t = time.perf_counter()
-            lam0, X0 = sla.eigsh(W, k=args.k, M=sp.diags(a), sigma=-1e-8, which="LM", v0=v0)
-            base.append(time.perf_counter() - t)
-        o, b = min(ours), min(base)
-        print(f"{name} (n={M.n_vertices}, k={args.k}): fmhamil {o:.2f} s [{info['backend']}], "
-              f"scipy eigsh+SuperLU {b:.2f} s, ratio {o / b:.2f}; residual ours {residual(W, a, lam, X):.1e} "
-              f"scipy {residual(W, a, lam0, X0):.1e}; max eigenvalue difference {np.abs(np.sort(lam0) - lam).max():.1e}")
+        routes = {"fmhamil block Lanczos": lambda: eigensolve(W, a, args.k),
+                  "fmhamil ARPACK+CHOLMOD": lambda: eigensolve(W, a, args.k, method="arpack"),
+                  "scipy eigsh+SuperLU": lambda: scipy_route(W, a, args.k)}
+        wall = {r: [] for r in routes}; cpu = {r: [] for r in routes}; out = {}
+        for _ in range(args.repeat):      # interleaved, so load changes hit all routes alike
+            for r, f in routes.items():
+                t, c = time.perf_counter(), time.process_time()
+                out[r] = f()
+                wall[r].append(time.perf_counter() - t); cpu[r].append(time.process_time() - c)
+        lam, X, info = out["fmhamil block Lanczos"]
+        base = "scipy eigsh+SuperLU"
+        print(f"{name} (n={M.n_vertices}, k={args.k}), best of {args.repeat}, wall s / CPU s (ratio to scipy's route):")
+        for r in routes:
+            w, c = min(wall[r]), min(cpu[r])
+            lr, Xr = out[r][:2]
+            print(f"  {r:24s} {w:6.2f} / {c:6.2f}  ({w / min(wall[base]):.2f} / {c / min(cpu[base]):.2f})  residual "
+                  f"{residual(W, a, lr, Xr):.1e}  max |eigenvalue - ours| {np.abs(np.sort(lr) - lam).max():.1e}")
+        print(f"  block Lanczos: {info['steps']} steps of {LANCZOS_BLOCK} solves, factor {info['factor_time']:.2f} s")
         t = time.perf_counter(); R = ReducedHamiltonian(M, m=300, cache=False); setup = time.perf_counter() - t
         per = []
         for mu in (100.0, 500.0, 1000.0, 5000.0):

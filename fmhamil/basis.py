@@ -12,8 +12,9 @@ import numpy as np
 from .errors import ShapeError, as_vertex_array
 
 # %% auto #0
-__all__ = ['POTENTIALS', 'NORMALIZATIONS', 'Basis', 'lanczos_size', 'eigensolve', 'cache_dir', 'lbo_basis',
-           'hamiltonian_potential', 'participation', 'hamiltonian_basis', 'ReducedHamiltonian', 'principal_angles']
+__all__ = ['EIGEN_METHODS', 'LANCZOS_BLOCK', 'DENSE_MAX_N', 'POTENTIALS', 'NORMALIZATIONS', 'Basis', 'lanczos_size', 'eigensolve',
+           'cache_dir', 'lbo_basis', 'hamiltonian_potential', 'participation', 'hamiltonian_basis',
+           'ReducedHamiltonian', 'principal_angles']
 
 # %% ../nbs/03_basis.ipynb #d12655da
 @dataclass(eq=False)
@@ -71,8 +72,8 @@ class Basis:
         mu = f", mu={self.mu:g}, potential={self.potential_name!r}" if self.kind == "hamiltonian" else ""
         return f"Basis({self.kind}, n={self.n}, k={self.k}{mu})"
 
-# %% ../nbs/03_basis.ipynb #2dad8a46
-import time
+# %% ../nbs/03_basis.ipynb #ed4dd9ad
+import contextlib, os, sys, time
 
 import scipy.linalg
 import scipy.sparse as sp
@@ -104,25 +105,154 @@ def _spd_solver(M:sp.spmatrix):
 
 def _fix_signs(X:np.ndarray, a:np.ndarray) -> np.ndarray:
     "Flip columns so that Σ a x³ > 0 (or, when that vanishes, the largest-|x| entry is positive)."
-    skew = (a[:, None] * X ** 3).sum(0)
-    scale = (a[:, None] * np.abs(X) ** 3).sum(0)
+    X2 = X * X                                              # products, not **3: several times faster
+    skew, scale = a @ (X2 * X), a @ (X2 * np.abs(X))
     big = X[np.abs(X).argmax(0), np.arange(X.shape[1])]
     s = np.where(np.abs(skew) > 1e-6 * scale, np.sign(skew), np.sign(big))
     return X * np.where(s == 0, 1.0, s)
 
 
 def lanczos_size(k:int, n:int) -> int:
-    "ARPACK's Lanczos basis size for k pairs: 2k + 1 (at least 20). Smaller is faster (the O(n·ncv²) reorthogonalisation dominates) but unsafe."
+    "ARPACK's Lanczos basis size for k pairs (method='arpack'): 2k + 1 (at least 20). Smaller is faster (the O(n·ncv²) reorthogonalisation dominates) but unsafe."
     # measured: ncv = 1.25k–1.5k runs 1.3–1.8x faster on david, but on the sphere it silently skips members of the
     # 9- and 11-fold eigenvalue clusters (residuals stay tiny), so a missing eigenpair would go unnoticed
     return int(min(n - 1, max(2 * k + 1, 20)))
 
+EIGEN_METHODS = ("lanczos", "arpack", "dense")
+LANCZOS_BLOCK = 16    # block size: wide enough for BLAS-3 speed and for clusters of up to 16 (near-)equal eigenvalues
+DENSE_MAX_N = 400     # below this a dense eigh is faster than any Krylov method
+
+def _orthonormal_fill(Q:np.ndarray, r:int, rng) -> np.ndarray:
+    "r random unit vectors orthogonal to the columns of Q (n, m) and to each other (used when Lanczos breaks down)."
+    Z = rng.standard_normal((Q.shape[0], r))
+    for _ in range(2): Z -= Q @ (Q.T @ Z)
+    return np.linalg.qr(Z)[0]
+
+def _colnorms(Z:np.ndarray) -> np.ndarray: return np.sqrt(np.einsum("ij,ij->j", Z, Z))
+
+def _block_qr(Z:np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    "Z (n, b) = Q R with orthonormal Q: Cholesky QR twice (BLAS-3, ~5x faster than Householder for thin blocks), Householder if Z is nearly rank-deficient."
+    try:
+        R1 = np.linalg.cholesky(Z.T @ Z).T
+        Q = scipy.linalg.solve_triangular(R1, Z.T, trans="T").T
+        R2 = np.linalg.cholesky(Q.T @ Q).T
+        return scipy.linalg.solve_triangular(R2, Q.T, trans="T").T, R2 @ R1
+    except np.linalg.LinAlgError:
+        return np.linalg.qr(Z)
+
+def _block_lanczos(solve, n:int, k:int, tol:float, b:int, max_steps:int|None, seed:int=12345):
+    """k largest pairs (τ (k,) descending, Y (n, k)) of an SPD operator T (`solve`, applied to (n, b) blocks) by block
+    Lanczos with full reorthogonalisation: (τ, Y, steps, converged). Stops when every Ritz pair has ‖T y − τ y‖ ≤ tol·τ,
+    read off the Lanczos relation T Q = Q H + Q_next R Eᵀ as ‖R u_last‖ (no extra solves)."""
+    m_max = min(n, max(8 * k + 400, 3 * b))               # measured need: 3–4k for k ≥ 100, up to 17k for k = 10
+    if max_steps is not None: m_max = min(m_max, b * (max_steps + 1))
+    rng = np.random.default_rng(seed)                       # fixed start block: deterministic
+    Q = np.empty((n, m_max))                                # C order: Q[:, :m]ᵀ Z and Q[:, :m] h are fastest so (measured)
+    H = np.zeros((m_max + b, m_max))
+    Q[:, :b] = np.linalg.qr(rng.standard_normal((n, b)))[0]
+    m, steps, check, last = b, 0, min(int(2.5 * k) + b, m_max), None
+    while True:
+        c0 = m - b
+        Z = solve(Q[:, c0:m]); steps += 1
+        # block three-term recurrence, then full reorthogonalisation (classical Gram–Schmidt, repeated while a pass
+        # removes much: the DGKS criterion); every coefficient goes into H
+        lo = max(0, c0 - b)
+        h = Q[:, lo:m].T @ Z; Z -= Q[:, lo:m] @ h; H[lo:m, c0:m] += h
+        for _ in range(3):
+            before = _colnorms(Z)
+            h = Q[:, :m].T @ Z; Z -= Q[:, :m] @ h; H[:m, c0:m] += h
+            if np.all(_colnorms(Z) > 0.7 * before): break
+        Qn, R = _block_qr(Z)
+        small = np.abs(np.diag(R)) <= 1e-12 * max(np.abs(H[:m, :m]).max(), 1e-300)
+        if small.any():                                     # an invariant subspace: continue with fresh directions
+            R[small] = 0.0
+            Qn[:, small] = _orthonormal_fill(np.hstack([Q[:, :m], Qn[:, ~small]]), int(small.sum()), rng)
+        H[m:m + b, c0:m] = R
+        full = m + b > m_max
+        if m >= check or full or m == n:
+            # converge b pairs beyond the k wanted: an unconverged Ritz value lies *below* its eigenvalue, so a lagging
+            # member of a cluster at the k-th place could otherwise swap with a converged outsider (seen on the sphere)
+            kc = min(k + b, m)
+            tau, U = scipy.linalg.eigh(0.5 * (H[:m, :m] + H[:m, :m].T), subset_by_index=[m - kc, m - 1])
+            tau, U = tau[::-1], U[:, ::-1]
+            err = float((np.linalg.norm(R @ U[c0:m], axis=0) / np.abs(tau)).max())
+            if err <= tol or full or m == n:
+                return tau[:k], Q[:, :m] @ U[:, :k], steps, bool(err <= tol or m == n)
+            # next check where the observed geometric decay of the error should reach tol (8–15 % further)
+            grow = int(0.1 * m)
+            if last is not None and last[1] > err:
+                grow = int(np.log(err / tol) / (np.log(last[1] / err) / (m - last[0])))
+            last = (m, err)
+            check = min(m + int(np.clip(grow, max(b, 0.08 * m), 0.15 * m)), m_max)   # each check costs an m×m eigh
+        Q[:, m:m + b] = Qn
+        m += b
+
+def _polish(solve, S:sp.csr_matrix, tau:np.ndarray, Y:np.ndarray):
+    "One step of inverse iteration on the Ritz vectors Y (n, k), then a Rayleigh–Ritz with S: (θ (k,) ascending, Y (n, k))."
+    # the Lanczos vectors carry high-frequency rounding error that S amplifies into the residual; solving with the smooth
+    # Ritz vectors damps it by τ_high / τ (measured on david, k = 150: residual 6e-9 -> 6e-12), for one block solve
+    Y1 = solve(Y) / tau                                     # ≈ Y: columns of norm ~1, so one Cholesky QR is accurate
+    try: L = np.linalg.cholesky(Y1.T @ Y1)
+    except np.linalg.LinAlgError:
+        raise ConvergenceError("block Lanczos returned linearly dependent Ritz vectors; check the mesh with "
+                               "fmhamil.mesh.check_mesh, or use method='arpack'.") from None
+    Y1 = scipy.linalg.solve_triangular(L, Y1.T, lower=True).T
+    G = Y1.T @ (S @ Y1)
+    theta, U = np.linalg.eigh(0.5 * (G + G.T))
+    return theta, Y1 @ U
+
+@contextlib.contextmanager
+def _quiet_c_output():
+    "Silence C-level writes to stdout and stderr (CHOLMOD prints a warning for each matrix it finds indefinite)."
+    saved = []
+    try:
+        for stream in (sys.stdout, sys.stderr):
+            stream.flush(); fd = stream.fileno(); saved.append((fd, os.dup(fd)))
+    except (AttributeError, OSError, ValueError):   # no real file descriptors (some notebook front ends): say nothing
+        for _, dup in saved: os.close(dup)
+        yield; return
+    with open(os.devnull, "w") as null:
+        for fd, _ in saved: os.dup2(null.fileno(), fd)
+        try: yield
+        finally:
+            for fd, dup in saved: os.dup2(dup, fd); os.close(dup)
+
+def _try_factor(S:sp.csr_matrix, shift:float):
+    "A solve with S − shift·I if that is positive definite (CHOLMOD's factorisation is the proof), else None."
+    try:
+        with _quiet_c_output(): return _spd_solver(S - shift * sp.identity(S.shape[0], format="csr"))[0]
+    except ConvergenceError: return None
+
+def _raise_shift(S:sp.csr_matrix, sigma:float, solve, b:int, bisections:int=8):
+    "(σ, solve): the shift moved up towards θ_1 when the spectrum starts far above the bound σ."
+    # a potential can lift the spectrum far above the Weyl bound μ·min(v) (raw curvature on the wolf: θ_1 = −940 for a
+    # bound of −2e5): the wanted 1/(θ − σ) then crowd together and Lanczos needs many more steps. A short probe gives a
+    # Ritz value θ' >= θ_1; just below it is tried first, then bisection between the bound and θ'. Every shift used is
+    # proven safe by its Cholesky factor (it exists only if S − σI is positive definite, i.e. σ < θ_1): exact as before.
+    theta1 = sigma + 1.0 / _block_lanczos(solve, S.shape[0], 1, 1e-6, b, 6)[0][0]
+    hi = theta1 - max(1.0, 1e-3 * abs(theta1), 0.02 * (theta1 - sigma))
+    if hi <= sigma + 1.0: return sigma, solve
+    f = _try_factor(S, hi)
+    if f is not None: return hi, f
+    lo, best = sigma, solve
+    for _ in range(bisections):
+        mid = 0.5 * (lo + hi)
+        f = _try_factor(S, mid)
+        if f is None: hi = mid
+        else: lo, best = mid, f
+    return lo, best
+
 def eigensolve(W:sp.spmatrix, a:np.ndarray, k:int, potential:np.ndarray|None=None, mu:float=0.0,
-               tol:float=1e-8, maxiter:int|None=None):
-    "k smallest pairs of (W + mu·A·diag(v)) x = θ A x: (values (k,), vectors (n, k) A-orthonormal, info)."
+               tol:float=1e-8, maxiter:int|None=None, method:str="lanczos", block:int=LANCZOS_BLOCK):
+    "k smallest pairs of (W + mu·A·diag(v)) x = θ A x: (values (k,), vectors (n, k) A-orthonormal, info). `maxiter`: Lanczos steps (blocks of solves)."
     n = W.shape[0]
     if not (isinstance(k, (int, np.integer)) and 1 <= k < n - 1):
         raise ShapeError(f"k = {k!r} eigenpairs requested on a mesh of {n} vertices; choose 1 <= k < {n - 1}.")
+    if method not in EIGEN_METHODS: raise OptionError(f"unknown eigensolver method {method!r}; use one of {EIGEN_METHODS}.")
+    if not (isinstance(block, (int, np.integer)) and block >= 1): raise OptionError(f"block must be a positive integer, got {block!r}.")
+    if maxiter is not None and not (isinstance(maxiter, (int, np.integer)) and maxiter >= 1):
+        raise OptionError(f"maxiter must be a positive integer (or None), got {maxiter!r}.")
+    if method == "lanczos" and n <= DENSE_MAX_N: method = "dense"
     t0 = time.perf_counter()
     K = sp.csr_matrix(W)
     vmin = 0.0
@@ -134,19 +264,43 @@ def eigensolve(W:sp.spmatrix, a:np.ndarray, k:int, potential:np.ndarray|None=Non
     sigma = vmin - max(1.0, 1e-3 * abs(vmin))
     d = 1.0 / np.sqrt(a)
     S = sp.csr_matrix(K.multiply(d[:, None]).multiply(d[None, :]))       # A^{-1/2} K A^{-1/2}
-    solve, backend = _spd_solver(S - sigma * sp.identity(n, format="csr"))
-    OPinv = sla.LinearOperator((n, n), matvec=solve, matmat=solve, dtype=np.float64)
-    v0 = np.random.default_rng(12345).standard_normal(n)  # fixed start: deterministic
-    t1 = time.perf_counter()
-    for arpack_tol in (tol * 1e-2, 0.0):     # 0 = machine precision, a retry when the cheaper run falls short
-        try:
-            theta, Y = sla.eigsh(S, k=k, sigma=sigma, which="LM", OPinv=OPinv, v0=v0, tol=arpack_tol,
-                                 maxiter=maxiter, ncv=lanczos_size(k, n))
-        except sla.ArpackNoConvergence as e:
-            raise ConvergenceError(f"the eigensolver found only {len(e.eigenvalues)} of {k} eigenpairs before maxiter; "
-                                   "raise maxiter, ask for fewer functions, or check the mesh with fmhamil.mesh.check_mesh.") from None
-        res = np.linalg.norm(S @ Y - Y * theta, axis=0) / max(np.abs(theta).max(), 1.0)
-        if res.max() <= tol: break
+    Sh = sp.csr_matrix(S - sigma * sp.identity(n, format="csr"))
+    backend, steps = "lapack", None
+    if method == "dense":
+        t1 = time.perf_counter()
+        theta, Y = scipy.linalg.eigh(S.toarray(), subset_by_index=[0, k - 1])
+    else:
+        solve, backend = _spd_solver(Sh)
+        t1 = time.perf_counter()
+        if method == "arpack":
+            OPinv = sla.LinearOperator((n, n), matvec=solve, matmat=solve, dtype=np.float64)
+            v0 = np.random.default_rng(12345).standard_normal(n)  # fixed start: deterministic
+            for arpack_tol in (tol * 1e-2, 0.0):     # 0 = machine precision, a retry when the cheaper run falls short
+                try:
+                    theta, Y = sla.eigsh(S, k=k, sigma=sigma, which="LM", OPinv=OPinv, v0=v0, tol=arpack_tol,
+                                         maxiter=maxiter, ncv=lanczos_size(k, n))
+                except sla.ArpackNoConvergence as e:
+                    raise ConvergenceError(f"the eigensolver found only {len(e.eigenvalues)} of {k} eigenpairs before maxiter; "
+                                           "raise maxiter, ask for fewer functions, or check the mesh with fmhamil.mesh.check_mesh.") from None
+                res = np.linalg.norm(S @ Y - Y * theta, axis=0) / max(np.abs(theta).max(), 1.0)
+                if res.max() <= tol: break
+        else:
+            b = int(min(block, max(1, (n - 1) // 4)))
+            if potential is not None and mu != 0 and backend == "cholmod":
+                sigma, solve = _raise_shift(S, sigma, solve, b)
+            # Lanczos to a loose tolerance, then _polish; a tighter Lanczos run only if the polished residual falls short
+            for lanczos_tol in (0.5 * tol, 5e-3 * tol):       # after _polish the residual in S is that of T (measured)
+                tau, Y, steps, ok = _block_lanczos(solve, n, k, lanczos_tol, b, maxiter)
+                if not ok and maxiter is None:   # the Krylov space grew to its memory cap: ARPACK restarts instead
+                    theta, X, info = eigensolve(W, a, k, potential, mu, tol, None, "arpack")
+                    info.update(method="arpack", fallback=f"block Lanczos unconverged after {steps} steps")
+                    return theta, X, info
+                if not ok:
+                    raise ConvergenceError(f"block Lanczos did not converge in {steps} steps of {b} solves; raise maxiter, "
+                                           "ask for fewer functions, or check the mesh with fmhamil.mesh.check_mesh.")
+                theta, Y = _polish(solve, S, tau, Y)
+                res = np.linalg.norm(S @ Y - Y * theta, axis=0) / max(np.abs(theta).max(), 1.0)
+                if res.max() <= tol: break
     X = d[:, None] * Y
     order = np.argsort(theta)
     theta, X = theta[order], X[:, order]
@@ -158,7 +312,7 @@ def eigensolve(W:sp.spmatrix, a:np.ndarray, k:int, potential:np.ndarray|None=Non
         raise ConvergenceError(f"{bad.size} eigenpairs have relative residual above {tol:g} (worst {np.nanmax(res):.2e}); "
                                "the mesh may be badly conditioned: run fmhamil.mesh.clean, or loosen tol.")
     X = _fix_signs(X, a)
-    info = dict(method="arpack", backend=backend, sigma=sigma, max_residual=float(res.max()),
+    info = dict(method=method, backend=backend, sigma=sigma, max_residual=float(res.max()), steps=steps,
                 factor_time=t1 - t0, solve_time=time.perf_counter() - t1)
     return theta, X, info
 

@@ -43,6 +43,39 @@ def test_sphere_spectrum_and_multiplicities():
     assert np.allclose(B.values[1:4] * B.scale ** 2, 2 / r ** 2, rtol=0.01)
 
 
+@pytest.mark.parametrize("k", [20, 40, 150])
+def test_block_lanczos_finds_every_cluster_member(k):
+    # the k-th eigenvalue of the icosphere falls inside split 2l+1 clusters: every member below it must be found
+    # (measured: ARPACK with ncv = 2k+1 misses one of the four 249.35 states at k = 20 and returns a 249.48 instead)
+    import scipy.linalg
+    unit, _, _ = normalize_unit_area(icosphere(4))
+    W, a = stiffness(unit), mass(unit)
+    d = 1 / np.sqrt(a)
+    dense = scipy.linalg.eigh((W.multiply(d[:, None]).multiply(d[None, :])).toarray(), eigvals_only=True,
+                              subset_by_index=[0, k - 1])
+    theta, X, info = eigensolve(W, a, k)
+    assert info["method"] == "lanczos" and info["steps"] > 0
+    assert np.abs(theta - dense).max() <= 1e-8 * dense.max()
+    assert np.abs(X.T @ (a[:, None] * X) - np.eye(k)).max() < 1e-9 and info["max_residual"] <= 1e-8
+
+
+def test_eigensolve_methods_agree(creature):
+    unit, _, _ = normalize_unit_area(creature)
+    W, a = stiffness(unit), mass(unit)
+    v = hamiltonian_potential(unit, "gaussian")
+    for pot, mu in ((None, 0.0), (v, 2.0), (-np.abs(v), 1.0)):
+        lz, Xl, il = eigensolve(W, a, 30, pot, mu)
+        ar, Xa, ia = eigensolve(W, a, 30, pot, mu, method="arpack")
+        assert il["method"] == "lanczos" and ia["method"] == "arpack"
+        assert np.allclose(lz, ar, rtol=1e-9, atol=1e-9 * np.abs(ar).max())
+        # a potential that lifts the spectrum moves the shift up, never past θ_1 (the factor proves it)
+        assert il["sigma"] >= ia["sigma"] and il["sigma"] < lz[0]
+    with pytest.raises(OptionError):
+        eigensolve(W, a, 5, method="lobpcg")
+    with pytest.raises(OptionError):
+        eigensolve(W, a, 5, block=0)
+
+
 def test_lbo_exact(creature):
     B = lbo_basis(creature, 60, cache=False)
     assert B.orthonormality_error() < 1e-9
