@@ -72,7 +72,7 @@ class Basis:
         mu = f", mu={self.mu:g}, potential={self.potential_name!r}" if self.kind == "hamiltonian" else ""
         return f"Basis({self.kind}, n={self.n}, k={self.k}{mu})"
 
-# %% ../nbs/03_basis.ipynb #ed4dd9ad
+# %% ../nbs/03_basis.ipynb #738429d3
 import contextlib, os, sys, time
 
 import scipy.linalg
@@ -80,6 +80,22 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as sla
 
 from .errors import ConvergenceError, OptionError
+
+@contextlib.contextmanager
+def _quiet_c_output():
+    "Silence C-level writes to the process's stdout and stderr (CHOLMOD prints a warning for each matrix it finds indefinite)."
+    for stream in (sys.stdout, sys.stderr):
+        try: stream.flush()
+        except Exception: pass
+    try: saved = [(fd, os.dup(fd)) for fd in (1, 2)]   # the OS descriptors: notebook kernels replace sys.stdout
+    except OSError: yield; return
+    null = os.open(os.devnull, os.O_WRONLY)
+    try:
+        for fd, _ in saved: os.dup2(null, fd)
+        yield
+    finally:
+        for fd, dup in saved: os.dup2(dup, fd); os.close(dup)
+        os.close(null)
 
 def _spd_solver(M:sp.spmatrix):
     "(solve, backend) applying M^{-1} to (n,) or (n, r) arrays for a sparse SPD M: CHOLMOD (via the cholespy wheel) when installed, else SuperLU."
@@ -91,8 +107,9 @@ def _spd_solver(M:sp.spmatrix):
         cholespy = None
     if cholespy is not None:
         try:
-            f = cholespy.CholeskySolverD(n, M.indptr.astype(np.int32), M.indices.astype(np.int32),
-                                         M.data.astype(np.float64), cholespy.MatrixType.CSC)
+            with _quiet_c_output():  # CHOLMOD prints its own warning before we raise ours
+                f = cholespy.CholeskySolverD(n, M.indptr.astype(np.int32), M.indices.astype(np.int32),
+                                             M.data.astype(np.float64), cholespy.MatrixType.CSC)
         except Exception as e:       # CHOLMOD reports a matrix that is not positive definite
             raise ConvergenceError(f"the shifted operator is not positive definite ({e}); "
                                    "check the mesh with fmhamil.mesh.check_mesh and the potential for NaN/inf.") from None
@@ -201,26 +218,10 @@ def _polish(solve, S:sp.csr_matrix, tau:np.ndarray, Y:np.ndarray):
     theta, U = np.linalg.eigh(0.5 * (G + G.T))
     return theta, Y1 @ U
 
-@contextlib.contextmanager
-def _quiet_c_output():
-    "Silence C-level writes to stdout and stderr (CHOLMOD prints a warning for each matrix it finds indefinite)."
-    saved = []
-    try:
-        for stream in (sys.stdout, sys.stderr):
-            stream.flush(); fd = stream.fileno(); saved.append((fd, os.dup(fd)))
-    except (AttributeError, OSError, ValueError):   # no real file descriptors (some notebook front ends): say nothing
-        for _, dup in saved: os.close(dup)
-        yield; return
-    with open(os.devnull, "w") as null:
-        for fd, _ in saved: os.dup2(null.fileno(), fd)
-        try: yield
-        finally:
-            for fd, dup in saved: os.dup2(dup, fd); os.close(dup)
-
 def _try_factor(S:sp.csr_matrix, shift:float):
     "A solve with S − shift·I if that is positive definite (CHOLMOD's factorisation is the proof), else None."
     try:
-        with _quiet_c_output(): return _spd_solver(S - shift * sp.identity(S.shape[0], format="csr"))[0]
+        return _spd_solver(S - shift * sp.identity(S.shape[0], format="csr"))[0]
     except ConvergenceError: return None
 
 def _raise_shift(S:sp.csr_matrix, sigma:float, solve, b:int, bisections:int=8):
