@@ -72,7 +72,7 @@ class Basis:
         mu = f", mu={self.mu:g}, potential={self.potential_name!r}" if self.kind == "hamiltonian" else ""
         return f"Basis({self.kind}, n={self.n}, k={self.k}{mu})"
 
-# %% ../nbs/03_basis.ipynb #738429d3
+# %% ../nbs/03_basis.ipynb #f3e9e895
 import contextlib, os, sys, time
 
 import scipy.linalg
@@ -291,7 +291,10 @@ def eigensolve(W:sp.spmatrix, a:np.ndarray, k:int, potential:np.ndarray|None=Non
                 sigma, solve = _raise_shift(S, sigma, solve, b)
             # Lanczos to a loose tolerance, then _polish; a tighter Lanczos run only if the polished residual falls short
             for lanczos_tol in (0.5 * tol, 5e-3 * tol):       # after _polish the residual in S is that of T (measured)
-                tau, Y, steps, ok = _block_lanczos(solve, n, k, lanczos_tol, b, maxiter)
+                # Krylov space of T² (two solves per step): the wanted eigenvalues τ² are twice as far apart relative
+                # to the rest, so fewer vectors (david: 480 -> 352 for k = 100) and far less reorthogonalisation
+                tau2, Y, steps, ok = _block_lanczos(lambda B: solve(solve(B)), n, k, lanczos_tol, b, maxiter)
+                tau = np.sqrt(tau2)
                 if not ok and maxiter is None:   # the Krylov space grew to its memory cap: ARPACK restarts instead
                     theta, X, info = eigensolve(W, a, k, potential, mu, tol, None, "arpack")
                     info.update(method="arpack", fallback=f"block Lanczos unconverged after {steps} steps")
