@@ -22,10 +22,11 @@ from .mesh import TriMesh, vertex_normals
 from .pointmap import fmap_to_p2p, icp_refine, p2p_to_fmap, zoomout
 
 # %% auto #0
-__all__ = ['PROTOCOLS', 'BASES', 'REFINEMENTS', 'ORIENTATIONS', 'SELECT_GROWTH', 'SELECT_SAMPLES', 'signed_volume',
-           'outward_sign', 'orientation_score', 'Correspondence', 'compute_basis', 'match']
+__all__ = ['PROTOCOLS', 'BASES', 'REFINEMENTS', 'ORIENTATIONS', 'SELECT_GROWTH', 'SELECT_SAMPLES', 'SELECT_FACES', 'SELECT_GAP',
+           'signed_volume', 'outward_sign', 'orientation_score', 'score_faces', 'Correspondence', 'compute_basis',
+           'match']
 
-# %% ../nbs/05b_match.ipynb #8892631f
+# %% ../nbs/05b_match.ipynb #cea75698
 def signed_volume(mesh:TriMesh) -> float:
     "Enclosed volume Σ_f det(x0, x1, x2)/6 (> 0 for a closed mesh with outward normals; meaningless for an open mesh)."
     X = mesh.vertices[mesh.faces]
@@ -39,19 +40,31 @@ def outward_sign(mesh:TriMesh, rtol:float=1e-3) -> int:
     vol = signed_volume(mesh)
     return -1 if vol < -rtol * area ** 1.5 else 1
 
-def orientation_score(source:TriMesh, target:TriMesh, p2p) -> float:
-    "s(T) ∈ [−1, 1]: area-weighted agreement of the mapped source triangles' normals with the target normals (+1 orientation-preserving, −1 reversing)."
+def orientation_score(source:TriMesh, target:TriMesh, p2p, faces=None) -> float:
+    "s(T) ∈ [−1, 1]: area-weighted agreement of the mapped source triangles' normals with the target normals (+1 orientation-preserving, −1 reversing); with `faces` (source face indices), over those faces only."
     if not isinstance(source, TriMesh) or not isinstance(target, TriMesh):
         raise ShapeError("orientation_score needs two fmhamil TriMesh objects (source, target).")
     T = np.asarray(p2p)
     if T.shape != (source.n_vertices,) or not np.issubdtype(T.dtype, np.integer) or T.min() < 0 or T.max() >= target.n_vertices:
         raise ShapeError(f"p2p must be an integer array of {source.n_vertices} target indices in 0..{target.n_vertices - 1}.")
-    Y = target.vertices[T][source.faces]                       # (m, 3, 3) mapped triangles
+    F = source.faces
+    if faces is not None:
+        f = np.asarray(faces)
+        if f.ndim != 1 or f.size == 0 or not np.issubdtype(f.dtype, np.integer) or f.min() < 0 or f.max() >= source.n_faces:
+            raise ShapeError(f"faces must be a non-empty 1-D integer array of source face indices in 0..{source.n_faces - 1}.")
+        F = F[f]
+    TF = T[F]                                                  # (m, 3) images of the corners
+    Y = target.vertices[TF]                                    # (m, 3, 3) mapped triangles
     N = np.cross(Y[:, 1] - Y[:, 0], Y[:, 2] - Y[:, 0])
-    nt = vertex_normals(target)[T][source.faces].sum(1)
+    nt = vertex_normals(target)[TF].sum(1)
     s = np.einsum("ij,ij->i", N, nt)
     tot = np.abs(s).sum()
     return float(s.sum() / tot) if tot > 0 else 0.0
+
+def score_faces(mesh:TriMesh, n:int, seed:int=0) -> np.ndarray:
+    "A fixed random subset of `n` face indices of `mesh` (sorted; every face when it has no more than n)."
+    if mesh.n_faces <= n: return np.arange(mesh.n_faces)
+    return np.sort(np.random.default_rng(seed).choice(mesh.n_faces, n, replace=False))
 
 # %% ../nbs/05b_match.ipynb #915527be
 def _jsonable(x):
@@ -123,7 +136,7 @@ class Correspondence:
         return (f"Correspondence(n_source={len(self.p2p)}, C {tuple(self.C.shape)}, basis={self.params.get('basis')!r}, "
                 f"refine={self.params.get('refine')!r}; {t})")
 
-# %% ../nbs/05b_match.ipynb #b268f628
+# %% ../nbs/05b_match.ipynb #0a27787a
 PROTOCOLS = {
     "paper": dict(basis="lbo", k=100, mu=5000.0, potential="gaussian", normalize="minmax", descriptors="hks+wks",
                   n_descr=100, n_keep=None, alpha=1e-1, w_dcomm=0.0, w_orient=0.0, solver="gd", refine="icp",
@@ -136,7 +149,9 @@ BASES = ("lbo", "hamiltonian", "cmm")
 REFINEMENTS = ("zoomout", "icp", "none")
 ORIENTATIONS = ("auto", "term", "none")
 SELECT_GROWTH = 20       # the candidates are compared after a ZoomOut of this many more functions ...
-SELECT_SAMPLES = 1000    # ... on this many sampled vertices (cheap: the winner is refined properly afterwards)
+SELECT_SAMPLES = 1000    # ... on this many sampled vertices (cheap: the winner is refined properly afterwards) ...
+SELECT_FACES = 4000      # ... and scored on this many source faces (a fixed random subset, see score_faces) ...
+SELECT_GAP = 1.0         # ... unless their scores differ by less than this: then on every face
 
 def _options(protocol:str, overrides:dict) -> dict:
     if protocol not in PROTOCOLS: raise OptionError(f"unknown protocol {protocol!r}; use one of {tuple(PROTOCOLS)}.")
@@ -221,7 +236,7 @@ def _refine(C0:np.ndarray, Bs:Basis, Bt:Basis, p:dict):
     T = fmap_to_p2p(C0, Bs.truncate(k), Bt.truncate(k))
     return C0, T, 0.0, time.perf_counter() - t0
 
-# %% ../nbs/05b_match.ipynb #1e68191d
+# %% ../nbs/05b_match.ipynb #8f37412b
 def match(source:TriMesh, target:TriMesh, protocol:str="default", *, basis:str|None=None, k:int|None=None,
           mu:float|None=None, potential=None, normalize:str|None=None, descriptors=None, n_descr:int|None=None,
           n_keep:int|None=None, alpha:float|None=None, w_dcomm:float|None=None, w_orient:float|None=None,
@@ -282,12 +297,23 @@ def match(source:TriMesh, target:TriMesh, protocol:str="default", *, basis:str|N
     best = 0
     if len(fits) > 1:
         k_sel = min(k_need, k_fit + SELECT_GROWTH)
-        scores = []
+        faces = score_faces(source, SELECT_FACES)
+        corners = np.unique(source.faces[faces])                  # the only vertices whose images are needed
+        Cs, scores = [], []
         for C0, _ in fits:
-            T = zoomout(C0, Bs, Bt, k_sel, samples=SELECT_SAMPLES)[1] if k_sel > k_fit else fmap_to_p2p(C0, Bs.truncate(k_fit), Bt.truncate(k_fit))
-            scores.append(sign * orientation_score(source, target, T))
+            if k_sel > k_fit:
+                C, Tc, _ = zoomout(C0, Bs, Bt, k_sel, samples=SELECT_SAMPLES, vertices=corners)
+                Cs.append((C, Bs, Bt))
+            else:
+                Cs.append((C0, Bs.truncate(k_fit), Bt.truncate(k_fit)))
+                Tc = fmap_to_p2p(*Cs[-1], vertices=corners)
+            T = np.zeros(source.n_vertices, np.int64); T[corners] = Tc   # other entries are not read
+            scores.append(sign * orientation_score(source, target, T, faces=faces))
+        if faces.size < source.n_faces and abs(scores[0] - scores[1]) < SELECT_GAP:   # too close to trust a sample
+            faces = np.arange(source.n_faces)
+            scores = [sign * orientation_score(source, target, fmap_to_p2p(*c)) for c in Cs]
         best = int(np.argmax(scores))
-        info.update(orientation_scores=scores, chosen=["preserving", "reversing"][best])
+        info.update(orientation_scores=scores, orientation_faces=int(faces.size), chosen=["preserving", "reversing"][best])
     timings["orientation"] = time.perf_counter() - t0
     # 5. refine the chosen map and convert it
     C0 = fits[best][0]

@@ -15,15 +15,19 @@ from .errors import ConvergenceError, NonFiniteError, OptionError, ShapeError
 from .data import as_p2p
 
 # %% auto #0
-__all__ = ['KNN_METHODS', 'TREE_MAX_DIM', 'CLUSTER_MAX_DIM', 'CLUSTER_MIN_PAIRS', 'CLUSTER_HIGH_DIM_PAIRS', 'SPACES',
-           'FINAL_STEPS', 'knn', 'p2p_to_fmap', 'fmap_to_p2p', 'icp_refine', 'zoomout']
+__all__ = ['KNN_METHODS', 'TREE_MAX_DIM', 'CLUSTER_MAX_DIM', 'CLUSTER_MIN_PAIRS', 'CLUSTER_HIGH_DIM_PAIRS', 'CLUSTER_MIN_SHARE',
+           'SPACES', 'FINAL_STEPS', 'knn', 'p2p_to_fmap', 'fmap_to_p2p', 'icp_refine', 'zoomout']
 
-# %% ../nbs/05a_pointmap.ipynb #79d45456
+# %% ../nbs/05a_pointmap.ipynb #030a3691
 KNN_METHODS = ("auto", "tree", "blas", "cluster")
 TREE_MAX_DIM = 8              # kd-trees beat brute force up to about this dimension, on any data
-CLUSTER_MAX_DIM = 64          # up to this dimension the pruned search wins from CLUSTER_MIN_PAIRS pairs ...
+CLUSTER_MAX_DIM = 100         # up to this dimension the pruned search wins from CLUSTER_MIN_PAIRS pairs ...
 CLUSTER_MIN_PAIRS = 2 ** 25
-CLUSTER_HIGH_DIM_PAIRS = 2 ** 29   # ... above it, only from this many
+CLUSTER_HIGH_DIM_PAIRS = 2 ** 27   # ... above it, only from this many ...
+CLUSTER_MIN_SHARE = 10        # ... and with n_x >= n_y / CLUSTER_MIN_SHARE queries
+_U32 = 2.0 ** -24             # unit round-off of float32
+_SLACK = 1e-10                # float64 round-off allowance in the pruning bounds (norms scaled to <= 1)
+_RECHECK = 1 << 16            # screened candidates buffered before their exact re-check
 
 def _points(X, name:str) -> np.ndarray:
     "`X` as a C-contiguous float64 (n, d) array with n, d >= 1 and finite entries."
@@ -39,68 +43,150 @@ def _points(X, name:str) -> np.ndarray:
 
 def _rowsq(X:np.ndarray) -> np.ndarray: return np.einsum("ij,ij->i", X, X)
 
-def _blas_nn(X:np.ndarray, Y:np.ndarray, chunk:int=512, tile:int=1024):
-    "(index (n_x,), squared distance (n_x,)) by blocked brute force; an empty `Y` gives index 0, distance inf."
-    nx, d = X.shape; ny = Y.shape[0]
-    idx = np.zeros(nx, np.int64); val = np.full(nx, np.inf)
-    if ny == 0: return idx, val
-    YaT = np.empty((d + 1, ny)); YaT[:d] = -2.0 * Y.T; YaT[d] = _rowsq(Y)   # [−2Y, ‖y‖²]ᵀ
-    Xa = np.empty((min(chunk, nx), d + 1)); Xa[:, d] = 1.0
-    buf = np.empty((Xa.shape[0], min(tile, ny)))
+def _pow2_below(x:float) -> float:
+    "The power of two 2^-e with x·2^-e <= 1 (1 for x = 0): scaling by it is exact."
+    return 2.0 ** -np.ceil(np.log2(x)) if x > 0 else 1.0
+
+class _Screen:
+    "Float32 screening of X (n_x, d) against Y (n_y, d), and the exact float64 re-check of its candidates."
+    def __init__(self, X:np.ndarray, Y:np.ndarray):
+        d = X.shape[1]
+        s0 = _pow2_below(max(X.max(), -X.min(), Y.max(), -Y.min()))
+        if not 2.0 ** -400 < s0 < 2.0 ** 400:                            # squares would over/underflow: scaled copies
+            X, Y, s0 = X * s0, Y * s0, 1.0
+        self.X, self.Y = X, Y                                            # candidates are re-checked in these
+        xn, yn = np.sqrt(_rowsq(X)) * s0, np.sqrt(_rowsq(Y)) * s0
+        t = _pow2_below(max(xn.max(), yn.max()))
+        self.f, self.xn, self.yn = s0 * t, xn * t, yn * t                # screening units: X·f, every norm <= 1
+        self.Xa = np.empty((X.shape[0], d + 1), np.float32)            # [x, 1]
+        np.multiply(X, self.f, out=self.Xa[:, :d], casting="unsafe"); self.Xa[:, d] = 1
+        self.Ya = np.empty((Y.shape[0], d + 1), np.float32)            # [−2y, ‖y‖²]
+        np.multiply(Y, -2.0 * self.f, out=self.Ya[:, :d], casting="unsafe"); self.Ya[:, d] = self.yn ** 2
+        # |float32 value − exact ‖y‖² − 2x·y| <= err: the (d+1)-term products, the rounding of x, y, ‖y‖², underflow
+        ymax = self.yn.max()
+        self.err = (d + 4) * _U32 * 1.01 * (2 * self.xn * ymax + ymax * ymax) + (d + 4) * 2.0 ** -120
+        self.margin = 2 * self.err                                       # a value this far above the minimum may still win
+        self.run = np.full(X.shape[0], np.inf)                          # smallest screened value per query
+        self.idx = np.zeros(X.shape[0], np.int64); self.val = np.full(X.shape[0], np.inf)   # exact incumbents
+        self._buf, self._size = [], 0
+
+    def screen(self, D:np.ndarray, q:np.ndarray, cols) -> None:
+        "Keep the entries of D (|q|, w) = screened values of queries q against columns `cols` (an offset or indices) that may be nearest. Overwrites D."
+        col = (lambda k: k + cols) if isinstance(cols, (int, np.integer)) else (lambda k: cols[k])
+        ar = np.arange(D.shape[0])
+        j = D.argmin(1); v = D[ar, j].astype(np.float64)
+        r = np.minimum(self.run[q], v); self.run[q] = r
+        thr = r + self.margin[q]
+        hit = v <= thr
+        self._add(q[hit], col(j[hit]), v[hit])
+        D[ar, j] = np.inf                                                # more than one candidate in this block?
+        thr32 = np.nextafter(thr.astype(np.float32), np.float32(np.inf))
+        multi = np.flatnonzero(hit & (D.min(1) <= thr32))
+        if multi.size:
+            rr, cc = np.divmod(np.flatnonzero(D[multi] <= thr32[multi, None]), D.shape[1])
+            self._add(q[multi[rr]], col(cc), D[multi[rr], cc].astype(np.float64))
+
+    def _add(self, q, j, v):
+        if q.size: self._buf.append((q, j, v)); self._size += q.size
+        if self._size > _RECHECK: self.recheck()
+
+    def recheck(self, final:bool=False) -> None:
+        "Exact squared distances (direct float64 differences) of the candidates that can still win; ties go to the lowest index."
+        if not self._buf: return
+        q, j, v = (np.concatenate(a) for a in zip(*self._buf)); self._buf, self._size = [], 0
+        keep = v <= self.run[q] + self.margin[q]
+        q, j = q[keep], j[keep]
+        if final:                                  # a query's only candidate, with none kept before, is its nearest
+            alone = (np.bincount(q, minlength=self.run.size) == 1)[q] & np.isinf(self.val[q])
+            self.idx[q[alone]] = j[alone]; self.val[q[alone]] = np.nan   # (its distance is not needed)
+            q, j = q[~alone], j[~alone]
+        for s in range(0, q.size, 8192):
+            qs, js = q[s:s + 8192], j[s:s + 8192]
+            diff = self.X[qs] - self.Y[js]
+            e = np.einsum("ij,ij->i", diff, diff)
+            o = np.lexsort((js, e, qs)); qs, js, e = qs[o], js[o], e[o]
+            first = np.ones(qs.size, bool); first[1:] = qs[1:] != qs[:-1]
+            qs, js, e = qs[first], js[first], e[first]
+            better = (e < self.val[qs]) | ((e == self.val[qs]) & (js < self.idx[qs]))
+            self.val[qs[better]] = e[better]; self.idx[qs[better]] = js[better]
+
+    def result(self) -> np.ndarray:
+        "The index (n_x,) of each query's nearest reference."
+        self.recheck(final=True)
+        return self.idx
+
+def _blas_nn(X:np.ndarray, Y:np.ndarray, chunk:int=512, tile:int=2048):
+    "Index (n_x,) of the nearest row of Y for each row of X: exact, by a blocked float32 brute force and an exact re-check."
+    S = _Screen(X, Y)
+    nx, ny = X.shape[0], Y.shape[0]
+    buf = np.empty((min(chunk, nx), min(tile, ny)), np.float32)
     for s in range(0, nx, chunk):
-        c = min(chunk, nx - s); Xa[:c, :d] = X[s:s + c]
-        best, arg = val[s:s + c], idx[s:s + c]                  # views: updated in place
+        q = np.arange(s, min(s + chunk, nx))
         for t in range(0, ny, tile):
             w = min(tile, ny - t)
-            D = np.matmul(Xa[:c], YaT[:, t:t + w], out=buf[:c, :w])   # ‖y‖² − 2 x·y
-            j = D.argmin(1); v = D[np.arange(c), j]
-            better = v < best                                     # strict: the first tile keeps a tie
-            best[better] = v[better]; arg[better] = j[better] + t
-    return idx, np.maximum(val + _rowsq(X), 0.0)
+            S.screen(np.matmul(S.Xa[s:s + q.size], S.Ya[t:t + w].T, out=buf[:q.size, :w]), q, t)   # ‖y‖² − 2x·y
+    return S.result()
+
+def _nearest_centre(A:np.ndarray, Ca:np.ndarray, chunk:int=2048) -> np.ndarray:
+    "For rows A = [a, 1] (float32), the index of the nearest centre, Ca = [−2c, ‖c‖²], by a float32 GEMM (approximate near ties)."
+    out = np.empty(A.shape[0], np.int64)
+    for s in range(0, A.shape[0], chunk): out[s:s + chunk] = (A[s:s + chunk] @ Ca.T).argmin(1)
+    return out
 
 def _cluster_nn(X:np.ndarray, Y:np.ndarray, chunk:int=512, n_clusters:int|None=None, seed:int=0):
-    "(index (n_x,), squared distance (n_x,)): exact nearest neighbours, cells of `Y` pruned by the triangle inequality."
+    "Index (n_x,) of the nearest row of Y for each row of X: exact, cells of `Y` pruned by the triangle inequality."
     nx, d = X.shape; ny = Y.shape[0]
     m = min(n_clusters or int(np.clip(6 * np.sqrt(ny), 8, 4096)), ny)
-    cen = Y[np.sort(np.random.default_rng(seed).choice(ny, m, replace=False))]
-    lab, r2 = _blas_nn(Y, cen, chunk)
+    S = _Screen(X, Y)
+    ci = np.sort(np.random.default_rng(seed).choice(ny, m, replace=False))
+    Ca = S.Ya[ci]                                                        # centres as references [−2c, ‖c‖²] ...
+    Cq = np.empty((m, d + 1), np.float32); Cq[:, :d] = Ca[:, :d] * np.float32(-0.5); Cq[:, d] = 1   # ... and as queries
+    lab = np.empty(ny, np.int64); Yq = np.empty((min(8192, ny), d + 1), np.float32); Yq[:, d] = 1
+    rad = np.zeros(m)
+    for a in range(0, ny, 8192):                                        # each point to its nearest centre (any cell
+        b = min(a + 8192, ny)                                           # would do: the radii below are exact)
+        np.multiply(S.Ya[a:b, :d], np.float32(-0.5), out=Yq[:b - a, :d])
+        lab[a:b] = _nearest_centre(Yq[:b - a], Ca)
+        r = np.sqrt(_rowsq(S.Y[a:b] - S.Y[ci[lab[a:b]]])) * S.f          # exact distances to the centre
+        np.maximum.at(rad, lab[a:b], r)
+    del Yq
+    rad = rad * (1 + 1e-12) + _SLACK
     order = np.argsort(lab, kind="stable")
     starts = np.searchsorted(lab[order], np.arange(m + 1))
-    rad = np.zeros(m); np.maximum.at(rad, lab, np.sqrt(r2))
-    Ys = Y[order]
-    cenT, c2 = np.ascontiguousarray(-2.0 * cen.T), _rowsq(cen)
-    # distances come from ‖x‖² − 2x·y + ‖y‖², accurate to ~1e-8 of the coordinates' scale: prune with that margin
-    tol = 1e-6 * (np.sqrt(_rowsq(X).max()) + np.sqrt(c2.max()))
-    c0, _ = _blas_nn(X, cen, chunk)                             # group queries by their nearest centre
+    Ysa, full = S.Ya[order], starts[1:] > starts[:-1]
+    c0 = _nearest_centre(S.Xa, Ca)                                      # group queries by their nearest centre
     qo = np.argsort(c0, kind="stable"); qb = np.searchsorted(c0[qo], np.arange(m + 1))
-    idx = np.empty(nx, np.int64); val = np.empty(nx)
-    for g in np.flatnonzero(np.diff(qb)):                       # a loop over cells, not points
+    x2, err, cn = S.xn ** 2, S.err, S.yn[ci]
+    cerr = (d + 4) * _U32 * 1.01 * (2 * cn * S.yn.max() + S.yn.max() ** 2) + (d + 4) * 2.0 ** -120   # err of a centre as query
+    for g in np.flatnonzero(np.diff(qb)):                               # a loop over cells, not points
         for a in range(qb[g], qb[g + 1], chunk):
-            q = qo[a:min(a + chunk, qb[g + 1])]; Xg = X[q]
-            j, best = _blas_nn(Xg, Ys[starts[g]:starts[g + 1]], chunk)
-            arg = starts[g] + j
-            Dc = Xg @ cenT; Dc += c2; Dc += _rowsq(Xg)[:, None]
-            Dc = np.sqrt(np.maximum(Dc, 0.0, out=Dc), out=Dc)    # (|q|, m) query–centre distances
-            need = ((Dc - rad - tol) < np.sqrt(best)[:, None]).any(0)
-            need[g] = False
-            cells = np.flatnonzero(need & (starts[1:] > starts[:-1]))
+            q = qo[a:min(a + chunk, qb[g + 1])]; Xg = S.Xa[q]
+            if full[g]: S.screen(Xg @ Ysa[starts[g]:starts[g + 1]].T, q, order[starts[g]:starts[g + 1]])
+            ub = np.sqrt(np.maximum(x2[q] + S.run[q] + err[q], 0)) + _SLACK   # >= the distance of a point found
+            # cells the whole group may need: ‖x − c‖ >= ‖c − c_g‖ − ‖x − c_g‖ (one product with the centres)
+            rho = np.sqrt(np.maximum(x2[q] + (Xg @ Ca[g]).astype(np.float64) + err[q], 0)).max() + _SLACK
+            dcc = np.sqrt(np.maximum(cn[g] ** 2 + (Cq[g] @ Ca.T).astype(np.float64) - cerr[g], 0)) - _SLACK
+            cand = np.flatnonzero((dcc - rho - rad < ub.max()) & full)
+            cand = cand[cand != g]
+            if not cand.size: continue
+            lb = (Xg @ Ca[cand].T).astype(np.float64)                   # ‖c‖² − 2x·c, to within err
+            lb += (x2[q] - err[q])[:, None]
+            lb = np.sqrt(np.maximum(lb, 0.0, out=lb), out=lb); lb -= rad[cand]   # <= the distance to any point of the cell
+            cells = cand[(lb < ub[:, None]).any(0)]
             if cells.size:
-                Yc = np.concatenate([Ys[starts[c]:starts[c + 1]] for c in cells])
-                rows = np.concatenate([np.arange(starts[c], starts[c + 1]) for c in cells])
-                j, v = _blas_nn(Xg, Yc, chunk)
-                better = v < best
-                best[better] = v[better]; arg[better] = rows[j[better]]
-            idx[q] = order[arg]; val[q] = best
-    return idx, val
+                ln = starts[cells + 1] - starts[cells]                  # the cells' rows of Ysa, concatenated
+                pos = np.arange(ln.sum()) + np.repeat(starts[cells] - np.cumsum(ln) + ln, ln)
+                S.screen(Xg @ Ysa[pos].T, q, order[pos])
+    return S.result()
 
 def _knn_method(n_x:int, n_y:int, d:int) -> str:
     "The method `knn(method='auto')` uses for these sizes."
     if d <= TREE_MAX_DIM: return "tree"
-    pairs = n_x * n_y
-    return "cluster" if pairs >= (CLUSTER_MIN_PAIRS if d <= CLUSTER_MAX_DIM else CLUSTER_HIGH_DIM_PAIRS) else "blas"
+    enough = n_x * n_y >= (CLUSTER_MIN_PAIRS if d <= CLUSTER_MAX_DIM else CLUSTER_HIGH_DIM_PAIRS)
+    return "cluster" if enough and n_x * CLUSTER_MIN_SHARE >= n_y else "blas"
 
 def knn(X, Y, return_distance:bool=False, method:str="auto", chunk:int=512):
-    "For each row of `X` (n_x, d) the index (n_x,) int64 of the nearest row of `Y` (n_y, d); with `return_distance`, also the distances (n_x,)."
+    "For each row of `X` (n_x, d) the index (n_x,) int64 of the nearest row of `Y` (n_y, d) (exact; ties: the lowest index, except for 'tree'); with `return_distance`, also the distances (n_x,)."
     X, Y = _points(X, "X"), _points(Y, "Y")
     if X.shape[1] != Y.shape[1]:
         raise ShapeError(f"X has {X.shape[1]} columns but Y has {Y.shape[1]}: both must be points in the same space.")
@@ -109,12 +195,12 @@ def knn(X, Y, return_distance:bool=False, method:str="auto", chunk:int=512):
         raise OptionError(f"chunk must be a positive integer (rows per block), got {chunk!r}.")
     if method == "auto": method = _knn_method(X.shape[0], Y.shape[0], X.shape[1])
     if method == "tree": idx = cKDTree(Y).query(X, k=1, workers=-1)[1].astype(np.int64)
-    elif method == "blas": idx = _blas_nn(X, Y, chunk)[0]
-    else: idx = _cluster_nn(X, Y, chunk)[0]
+    elif method == "blas": idx = _blas_nn(X, Y, chunk)
+    else: idx = _cluster_nn(X, Y, chunk)
     if not return_distance: return idx
     return idx, np.linalg.norm(X - Y[idx], axis=1)        # recomputed directly: exact also for tiny distances
 
-# %% ../nbs/05a_pointmap.ipynb #d7a3b495
+# %% ../nbs/05a_pointmap.ipynb #b83e5602
 def _basis_arrays(B, name:str) -> tuple[np.ndarray, np.ndarray]:
     "(vectors (n, k), mass (n,)) of a `Basis` (anything with `.vectors` and `.mass`)."
     V, a = getattr(B, "vectors", None), getattr(B, "mass", None)
@@ -172,13 +258,25 @@ def _embedded_nn(C:np.ndarray, X:np.ndarray, Y:np.ndarray, space:str, method:str
     if space == "target": return knn(X[:, :k_s] @ C.T, Y[:, :k_t], method=method)
     return knn(X[:, :k_s], Y[:, :k_t] @ C, method=method)
 
-def fmap_to_p2p(C, Bs, Bt, space:str="source", method:str="auto") -> np.ndarray:
-    "The point map p2p (n_s,) int64 of a functional map `C` (k_t, k_s): p2p[i] = the target vertex j whose row Φ_t[j]·C is nearest to Φ_s[i] (`space='source'`; 'target': Φ_t[j] nearest to Φ_s[i]·Cᵀ)."
+def _vertex_subset(vertices, n:int) -> np.ndarray|None:
+    "`vertices` as an int64 array of source vertex indices in 0..n-1 (None: all vertices)."
+    if vertices is None: return None
+    v = np.asarray(vertices)
+    if v.ndim != 1 or not (np.issubdtype(v.dtype, np.integer) or v.size == 0):
+        raise ShapeError(f"vertices must be a 1-D integer array of source vertex indices, got {v.dtype} {v.shape}.")
+    if v.size and (v.min() < 0 or v.max() >= n):
+        raise ShapeError(f"vertices hold indices in [{v.min()}, {v.max()}] but the source basis has {n} vertices.")
+    return v.astype(np.int64)
+
+def fmap_to_p2p(C, Bs, Bt, space:str="source", method:str="auto", vertices=None) -> np.ndarray:
+    "The point map p2p (n_s,) int64 of a functional map `C` (k_t, k_s): p2p[i] = the target vertex j whose row Φ_t[j]·C is nearest to Φ_s[i] (`space='source'`; 'target': Φ_t[j] nearest to Φ_s[i]·Cᵀ); with `vertices`, the images of those source vertices only."
     Vs, _ = _basis_arrays(Bs, "Bs"); Vt, _ = _basis_arrays(Bt, "Bt")
     C = _as_fmap(C, Vs.shape[1], Vt.shape[1])
-    return _embedded_nn(C, Vs, Vt, space, method)
+    v = _vertex_subset(vertices, Vs.shape[0])
+    if v is not None and v.size == 0: return np.zeros(0, np.int64)
+    return _embedded_nn(C, Vs if v is None else Vs[v], Vt, space, method)
 
-# %% ../nbs/05a_pointmap.ipynb #d074fa1c
+# %% ../nbs/05a_pointmap.ipynb #9c8745cc
 def _sample_indices(n:int, s, rng, name:str) -> np.ndarray|None:
     "Sorted vertex indices for a `samples` entry (None: all vertices)."
     if s is None: return None
@@ -193,7 +291,7 @@ def _sample_indices(n:int, s, rng, name:str) -> np.ndarray|None:
     return np.unique(idx).astype(np.int64)
 
 class _Sampled:
-    "Rows of both bases at the samples, and the weighted Gram matrix of the source sample."
+    "Rows of both bases at the samples, and the source sample's least-squares fit, factored once."
     def __init__(self, Bs, Bt, samples, seed:int, k_min:int):
         Vs, a = _basis_arrays(Bs, "Bs"); Vt, _ = _basis_arrays(Bt, "Bt")
         rng = np.random.default_rng(seed)
@@ -205,14 +303,19 @@ class _Sampled:
         self.tgt = _sample_indices(Vt.shape[0], st, rng, "target")
         self.Vs, self.Vt = Vs, Vt
         self.X = Vs if self.src is None else Vs[self.src]
-        self.w = a if self.src is None else a[self.src]
+        w = a if self.src is None else a[self.src]
         self.Y = Vt if self.tgt is None else Vt[self.tgt]
-        self.G = None
+        self.W, self.Linv = w[:, None] * self.X[:, :k_min], None   # diag(w) Φ_s[S]: the fit is Φ_t[T]ᵀ W, on all vertices
         if self.src is not None:
             if self.src.size < 2 * k_min:
                 raise OptionError(f"{self.src.size} source samples cannot fit a map of {k_min} functions; "
                                   f"use at least {2 * k_min} (a few thousand is typical) or samples=None.")
-            self.G = self.X.T @ (self.w[:, None] * self.X)       # its leading k×k block is G for k functions
+            try: L = np.linalg.cholesky(self.X[:, :k_min].T @ self.W)      # G = L Lᵀ, for the largest k
+            except np.linalg.LinAlgError:
+                raise ConvergenceError(f"the {self.src.size} source samples do not determine {k_min} functions "
+                                       "(singular Gram matrix); use more samples or samples=None.") from None
+            self.Linv = sla.solve_triangular(L, np.eye(k_min), lower=True)  # L⁻¹, lower triangular
+            self.W = self.W @ self.Linv.T                                   # diag(w) Φ_s[S] L⁻ᵀ
         self.n_source = self.X.shape[0]; self.n_target = self.Y.shape[0]
 
     def to_p2p(self, C:np.ndarray, space:str, method:str, all_targets:bool=False) -> np.ndarray:
@@ -220,17 +323,13 @@ class _Sampled:
         return _embedded_nn(C, self.X, self.Vt if all_targets else self.Y, space, method)
 
     def to_fmap(self, T:np.ndarray, k_s:int, k_t:int, all_targets:bool=False) -> np.ndarray:
-        "C (k_t, k_s) fitted to the sampled map T (indices into self.Y, or target vertices)."
-        M = (self.Vt if all_targets else self.Y)[T, :k_t].T @ (self.w[:, None] * self.X[:, :k_s])   # (k_t, k_s)
-        if self.G is None: return M                                   # all source vertices: exact, G = I
-        try: return sla.cho_solve(sla.cho_factor(self.G[:k_s, :k_s]), M.T).T    # M G⁻¹ (G symmetric)
-        except sla.LinAlgError:
-            raise ConvergenceError(f"the {self.n_source} source samples do not determine {k_s} functions "
-                                   "(singular Gram matrix); use more samples or samples=None.") from None
+        "C (k_t, k_s) fitted to the sampled map T (indices into self.Y, or target vertices): M G_k⁻¹ = (Φ_t[T]ᵀ W_k) L_k⁻¹."
+        M = (self.Vt if all_targets else self.Y)[T, :k_t].T @ self.W[:, :k_s]   # (k_t, k_s)
+        return M if self.Linv is None else M @ self.Linv[:k_s, :k_s]     # all source vertices: exact, G = I
 
-    def full_p2p(self, C:np.ndarray, space:str, method:str) -> np.ndarray:
-        "The final map of all source vertices onto all target vertices."
-        return _embedded_nn(C, self.Vs, self.Vt, space, method)
+    def full_p2p(self, C:np.ndarray, space:str, method:str, vertices=None) -> np.ndarray:
+        "The final map of all source vertices (or of `vertices`) onto all target vertices."
+        return _embedded_nn(C, self.Vs if vertices is None else self.Vs[vertices], self.Vt, space, method)
 
 # %% ../nbs/05a_pointmap.ipynb #5e6af3d3
 def _procrustes(M:np.ndarray) -> np.ndarray:
@@ -263,12 +362,12 @@ def icp_refine(C, Bs, Bt, n_iter:int=10, tol:float=1e-3, samples=None, seed:int=
                 n_target_samples=S.n_target, time_iterations=t1 - t0, time_final=t2 - t1, time_total=t2 - t0)
     return C, p2p, info
 
-# %% ../nbs/05a_pointmap.ipynb #bb80ba7a
+# %% ../nbs/05a_pointmap.ipynb #d5695424
 FINAL_STEPS = 2   # sampled ZoomOut: steps at k_final from the source samples onto every target vertex
 
 def zoomout(init, Bs, Bt, k_final:int, step:int=1, k_init:int|None=None, samples=3000, seed:int=0,
-            space:str="source", method:str="auto") -> tuple[np.ndarray, np.ndarray, dict]:
-    "ZoomOut (Melzi et al. 2019) from a map `init` (C0 (k_t, k_s), or p2p (n_s,) with `k_init`) to k_final functions: (C, p2p (n_s,), info)."
+            space:str="source", method:str="auto", vertices=None) -> tuple[np.ndarray, np.ndarray, dict]:
+    "ZoomOut (Melzi et al. 2019) from a map `init` (C0 (k_t, k_s), or p2p (n_s,) with `k_init`) to k_final functions: (C, p2p (n_s,), info); with `vertices`, p2p holds the images of those source vertices only."
     t0 = time.perf_counter()
     Vs, _ = _basis_arrays(Bs, "Bs"); Vt, _ = _basis_arrays(Bt, "Bt")
     kmax = min(Vs.shape[1], Vt.shape[1])
@@ -277,6 +376,7 @@ def zoomout(init, Bs, Bt, k_final:int, step:int=1, k_init:int|None=None, samples
                          f"functions; choose 1..{kmax} or compute larger bases.")
     if not (isinstance(step, (int, np.integer)) and step >= 1): raise OptionError(f"step must be a positive integer, got {step!r}.")
     _check_space(space)
+    v = _vertex_subset(vertices, Vs.shape[0])
     if np.ndim(init) == 1:
         if k_init is None: raise OptionError("zoomout from a point map needs k_init, the size of the first functional map (e.g. 20).")
         k0 = _as_k(k_init, k_final, "k_init")
@@ -299,7 +399,7 @@ def zoomout(init, Bs, Bt, k_final:int, step:int=1, k_init:int|None=None, samples
         # steps at k_final onto *all* target vertices: they remove the target sampling from the final C
         C = S.to_fmap(S.to_p2p(C, space, method, all_targets=True), k_final, k_final, all_targets=True)
     t1 = time.perf_counter()
-    p2p = S.full_p2p(C, space, method)
+    p2p = S.full_p2p(C, space, method, v) if v is None or v.size else np.zeros(0, np.int64)
     t2 = time.perf_counter()
     info = dict(space=space, iterations=len(sizes), sizes=sizes, changed=changed, n_source_samples=S.n_source,
                 n_target_samples=S.n_target, time_iterations=t1 - t0, time_final=t2 - t1, time_total=t2 - t0)

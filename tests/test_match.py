@@ -6,7 +6,8 @@ from fmhamil.basis import lbo_basis
 from fmhamil.data import inverse_permutation, load_pair, permute_vertices, synthetic_pair
 from fmhamil.evaluation import geodesic_error
 from fmhamil.errors import FmhamilError, NonFiniteError, OptionError, ShapeError
-from fmhamil.match import Correspondence, match, orientation_score
+import fmhamil.match as fm
+from fmhamil.match import Correspondence, match, orientation_score, score_faces
 from fmhamil.mesh import icosphere, total_area
 
 
@@ -102,6 +103,45 @@ def test_orientation_score_on_mirror():
     from fmhamil.pointmap import knn
     mirror = knn(S.vertices * [-1, 1, 1], S.vertices)
     assert orientation_score(S, S, np.arange(S.n_vertices)) > 0.999 and orientation_score(S, S, mirror) < -0.99
+    few = score_faces(S, 150)                                      # a fixed sample of the 1 280 faces
+    assert few.shape == (150,) and np.array_equal(few, score_faces(S, 150)) and np.all(np.diff(few) > 0)
+    assert np.array_equal(score_faces(S, 10 ** 6), np.arange(S.n_faces))
+    assert orientation_score(S, S, np.arange(S.n_vertices), faces=few) > 0.999
+    assert orientation_score(S, S, mirror, faces=few) < -0.99
+    assert orientation_score(S, S, np.arange(S.n_vertices), faces=np.arange(S.n_faces)) == orientation_score(S, S, np.arange(S.n_vertices))
+    with pytest.raises(ShapeError, match="face indices"): orientation_score(S, S, mirror, faces=[S.n_faces])
+    with pytest.raises(ShapeError, match="face indices"): orientation_score(S, S, mirror, faces=[])
+
+
+def test_sampled_orientation_score_agrees_with_the_full_one(pair, default_result):
+    "On a real map and its mirror candidate, scores on a few hundred faces have the full score's sign and are close to it."
+    S, T = pair.source, pair.target
+    p = default_result.p2p
+    full = orientation_score(S, T, p)
+    M = T.copy(vertices=T.vertices * [-1, 1, 1], faces=T.faces[:, ::-1])    # the target's mirror image, outward
+    mirrored = orientation_score(S, M, p)                                       # the same map now reverses orientation
+    assert full > 0.5 and mirrored < -0.5
+    for seed in range(5):
+        faces = score_faces(S, 600, seed=seed)
+        for target, ref in ((T, full), (M, mirrored)):
+            part = orientation_score(S, target, p, faces=faces)
+            assert np.sign(part) == np.sign(ref) and abs(part - ref) < 0.2
+
+
+def test_selection_on_a_face_sample_and_its_fallback(pair, default_result, monkeypatch):
+    "Scoring a sample of the faces (and falling back to every face when the sample is not decisive) keeps the choice."
+    info = default_result.info
+    assert info["orientation_faces"] == pair.source.n_faces       # a small mesh: every face (SELECT_FACES = 4000)
+    monkeypatch.setattr(fm, "SELECT_FACES", 800)
+    r = match(pair.source, pair.target, cache=False)
+    assert r.info["orientation_faces"] == 800 and r.info["chosen"] == info["chosen"]
+    assert np.array_equal(r.p2p, default_result.p2p)
+    assert np.sign(r.info["orientation_scores"]).tolist() == np.sign(info["orientation_scores"]).tolist()
+    monkeypatch.setattr(fm, "SELECT_GAP", 10.0)                   # never decisive: recomputed on every face
+    r = match(pair.source, pair.target, cache=False)
+    assert r.info["orientation_faces"] == pair.source.n_faces
+    assert np.allclose(r.info["orientation_scores"], info["orientation_scores"], atol=1e-12)
+    assert np.array_equal(r.p2p, default_result.p2p)
 
 
 @pytest.mark.slow

@@ -6,7 +6,9 @@ from scipy.spatial.distance import cdist
 from fmhamil.basis import Basis, hamiltonian_basis, lbo_basis
 from fmhamil.errors import FmhamilError, NonFiniteError, OptionError, ShapeError
 from fmhamil.mesh import icosphere, load_mesh, total_area
-from fmhamil.pointmap import _knn_method, fmap_to_p2p, icp_refine, knn, p2p_to_fmap, zoomout
+import scipy.linalg as sla
+
+from fmhamil.pointmap import _Sampled, _knn_method, fmap_to_p2p, icp_refine, knn, p2p_to_fmap, zoomout
 
 K = 50
 
@@ -69,6 +71,76 @@ def test_knn_permutation_and_self():
     for method in ("tree", "blas", "cluster"):
         assert np.array_equal(perm[knn(X, Y[perm], method=method)], knn(X, Y, method=method))
         assert np.array_equal(knn(Y, Y, method=method), np.arange(500))
+
+
+def first_nearest(X, Y):
+    "Brute force by direct differences; an exact tie goes to the lowest index."
+    D = cdist(X, Y, "sqeuclidean")
+    return np.array([np.flatnonzero(r == r.min())[0] for r in D])
+
+
+@pytest.mark.parametrize("method", ["blas", "cluster"])
+def test_knn_ties_and_duplicates_go_to_the_lowest_index(method):
+    "Duplicated references and exact ties: the float32 screening keeps every tied candidate, the re-check picks the first."
+    rng = np.random.default_rng(11)
+    base = rng.normal(size=(300, 16))
+    Y = np.concatenate([base, base[::3], base[5:9], base[5:9]])[rng.permutation(404)]   # 104 duplicates
+    X = np.concatenate([Y[:60], rng.normal(size=(200, 16))])
+    assert np.array_equal(knn(X, Y, method=method, chunk=64), first_nearest(X, Y))
+    grid = np.stack(np.meshgrid(*[np.arange(5.0)] * 3), -1).reshape(-1, 3)          # half-way queries: 8 tied corners
+    q = grid[rng.choice(len(grid), 40)] + 0.5
+    assert np.array_equal(knn(q, grid, method=method), first_nearest(q, grid))
+    assert np.array_equal(knn(Y, Y, method=method), first_nearest(Y, Y))            # each point finds its first copy
+    Z = np.zeros((3000, 20))                                                        # every reference tied
+    assert np.array_equal(knn(rng.normal(size=(30, 20)), Z, method=method), np.zeros(30))
+
+
+@pytest.mark.parametrize("method", ["blas", "cluster"])
+def test_knn_exact_where_float32_cannot_tell(method):
+    "References whose distances differ far below float32 resolution (a large common offset): still the exact nearest."
+    rng = np.random.default_rng(12)
+    d, n = 30, 2000
+    c = 1e3 * rng.normal(size=d)
+    U = rng.normal(size=(n, d)); U /= np.linalg.norm(U, axis=1, keepdims=True)
+    r = 1.0 + 1e-9 * rng.permutation(n)                                             # radii 1 .. 1 + 2e-6
+    Y = c + r[:, None] * U
+    assert np.array_equal(knn(c[None], Y, method=method), [np.argmin(r)])
+    X = c + 1e-3 * rng.normal(size=(50, d))
+    assert np.array_equal(knn(X, Y, method=method), first_nearest(X, Y))
+
+
+@pytest.mark.parametrize("scale", [1e-200, 1e-20, 1e20, 1e200])
+def test_knn_any_scale(scale):
+    rng = np.random.default_rng(13)
+    X, Y = rng.normal(size=(300, 24)), rng.normal(size=(700, 24))
+    ref = first_nearest(X, Y)
+    for method in ("blas", "cluster"):
+        assert np.array_equal(knn(X * scale, Y * scale, method=method), ref), method
+    Xm, Ym = X.copy(), Y.copy(); Xm[:20] *= 1e-9; Ym[:30] *= 1e-9                 # mixed magnitudes in one problem
+    for method in ("blas", "cluster"):
+        assert np.array_equal(knn(Xm, Ym, method=method), first_nearest(Xm, Ym)), method
+
+
+def test_knn_cluster_equals_blas_on_spectral_data(wolf):
+    "The pruned search returns exactly the brute-force neighbours on a real embedding (the ZoomOut final conversion)."
+    Bs, Bt, gt = wolf["Bs"], wolf["Bt"], wolf["gt"]
+    C = p2p_to_fmap(gt, Bs, Bt)
+    X, Y = Bs.vectors, Bt.vectors @ C
+    ref = knn(X, Y, method="blas")
+    assert np.array_equal(knn(X, Y, method="cluster"), ref)
+    assert np.array_equal(knn(X, Y, method="cluster", chunk=7), ref)
+    assert np.array_equal(ref, cdist(X, Y, "sqeuclidean").argmin(1))
+
+
+def test_knn_auto_rule():
+    assert _knn_method(10 ** 6, 10 ** 6, 3) == "tree"
+    assert _knn_method(2000, 2000, 150) == "blas"                  # ZoomOut's sampled steps
+    assert _knn_method(2000, 52565, 150) == "blas"                 # ... onto every target vertex
+    assert _knn_method(52565, 52565, 150) == "cluster"             # the final conversion
+    assert _knn_method(6000, 52565, 150) == "cluster" and _knn_method(5000, 52565, 150) == "blas"
+    assert _knn_method(10000, 10000, 150) == "blas" and _knn_method(20000, 20000, 150) == "cluster"
+    assert _knn_method(12000, 52565, 70) == "cluster"              # the orientation check's corners
+    assert _knn_method(2000, 52565, 70) == "blas"
 
 
 def test_knn_bad_inputs():
@@ -280,3 +352,33 @@ def test_zoomout_bad_inputs(wolf, zoom):
     with pytest.raises(ShapeError, match="samples hold indices"): zoomout(C20, Bs, Bt, 30, samples=(gt, gt + 1))
     with pytest.raises(OptionError, match="unknown space"): zoomout(C20, Bs, Bt, 30, space="middle")
     with pytest.raises(ShapeError, match="source basis has"): zoomout(gt[:-1], Bs, Bt, 30, k_init=20)
+
+
+def test_partial_conversion(wolf, zoom):
+    "`vertices` converts only those source vertices: the same images as the full map, and the same C."
+    Bs, Bt, gt = wolf["Bs"], wolf["Bt"], wolf["gt"]
+    C = p2p_to_fmap(gt, Bs, Bt)
+    v = np.random.default_rng(14).choice(Bs.n, 700)                # any order, repeats allowed
+    assert np.array_equal(fmap_to_p2p(C, Bs, Bt, vertices=v), fmap_to_p2p(C, Bs, Bt)[v])
+    assert fmap_to_p2p(C, Bs, Bt, vertices=np.zeros(0, int)).shape == (0,)
+    Ca, pa, _ = zoomout(zoom["C20"], Bs, Bt, 30, samples=1000)
+    Cb, pb, info = zoomout(zoom["C20"], Bs, Bt, 30, samples=1000, vertices=v)
+    assert np.array_equal(Ca, Cb) and np.array_equal(pb, pa[v]) and info["n_source_samples"] == 1000
+    with pytest.raises(ShapeError, match="vertices hold indices"): fmap_to_p2p(C, Bs, Bt, vertices=[0, Bs.n])
+    with pytest.raises(ShapeError, match="1-D integer"): zoomout(zoom["C20"], Bs, Bt, 30, vertices=np.ones(3) / 2)
+
+
+def test_sampled_fit_factored_once_equals_a_solve_per_size(wolf):
+    "The least-squares fit from the one Cholesky factor equals a fresh factorisation of each leading block."
+    Bs, Bt = wolf["Bs"], wolf["Bt"]
+    S = _Sampled(Bs, Bt, (np.arange(0, Bs.n, 3), np.arange(0, Bt.n, 2)), 0, K)
+    X, w = Bs.vectors[S.src], Bs.mass[S.src]
+    G = X.T @ (w[:, None] * X)
+    T = np.random.default_rng(15).integers(0, S.n_target, S.n_source)
+    for k_s, k_t in ((20, 20), (33, 41), (K, K)):
+        M = S.Y[T, :k_t].T @ (w[:, None] * X[:, :k_s])
+        ref = sla.cho_solve(sla.cho_factor(G[:k_s, :k_s]), M.T).T
+        assert np.abs(S.to_fmap(T, k_s, k_t) - ref).max() < 1e-10 * np.abs(ref).max()
+    full = _Sampled(Bs, Bt, None, 0, K)                            # every source vertex: the plain inner products
+    Tf = np.random.default_rng(16).integers(0, Bt.n, Bs.n)
+    assert np.allclose(full.to_fmap(Tf, 30, 20), p2p_to_fmap(Tf, Bs, Bt, 30, 20), atol=1e-13)
