@@ -2,6 +2,12 @@
 
 usage: .venv/bin/python bench/bench_zoomout.py [--pairs wolf,faust,david] [--k-init 20] [--k-final 150]
                                                [--samples 3000] [--cache /tmp/fmhamil_bench_cache] [--no-exact]
+       OPENBLAS_NUM_THREADS=1 .venv/bin/python bench/bench_zoomout.py --knn
+
+--knn times the exact nearest-neighbour methods instead ("blas": float32 brute force with an exact re-check;
+"cluster": the same with pruned cells) on david's LBO embedding mapped by its ground-truth functional map, at the
+sizes and dimensions behind the `knn(method="auto")` rule of nbs/05a_pointmap.ipynb, and prints which one the rule
+picks and whether the two agree.
 
 Each pair's LBO bases (k = 150) are cached under --cache (david's take minutes the first time). ZoomOut starts
 from the ground truth's functional map at k-init. The exact run is slow on david (tens of minutes on two cores),
@@ -23,7 +29,7 @@ import numpy as np
 
 from fmhamil.basis import lbo_basis
 from fmhamil.mesh import find_data_dir, load_mesh, total_area
-from fmhamil.pointmap import p2p_to_fmap, zoomout
+from fmhamil.pointmap import _knn_method, knn, p2p_to_fmap, zoomout
 
 PAIRS = {"wolf": ("tosca/wolf0.off", "tosca/wolf2.off"),
          "faust": ("faust/tr_reg_000.off", "faust/tr_reg_007.off"),
@@ -49,6 +55,28 @@ def exact_cached(folder, Bs, Bt, C0, k_final, space):
     return C, p2p, info["time_total"], False
 
 
+def knn_table(d, cache):
+    "Seconds of knn(method='blas') and knn(method='cluster') on random subsets of david's embedding (best of 2)."
+    src, tgt = (load_mesh(d / p) for p in PAIRS["david"])
+    Bs, Bt = lbo_basis(src, 150, cache=cache), lbo_basis(tgt, 150, cache=cache)
+    C = p2p_to_fmap(np.arange(src.n_vertices), Bs, Bt)
+    rng = np.random.default_rng(0)
+    print("knn on david's embedding: seconds, best of 2 (1 run above 2^28 pairs)")
+    for k in (12, 40, 70, 150):
+        for nx, ny in ((2000, 2000), (5800, 5800), (10000, 10000), (20000, 20000), (2000, 52565), (6000, 52565),
+                       (12000, 52565), (52565, 52565)):
+            X = Bs.vectors[np.sort(rng.choice(src.n_vertices, nx, replace=False)), :k]
+            Y = Bt.vectors[np.sort(rng.choice(tgt.n_vertices, ny, replace=False)), :k] @ C[:k, :k]
+            t, idx = {}, {}
+            for method in ("blas", "cluster"):
+                runs = []
+                for _ in range(1 if nx * ny > 2 ** 28 else 2):
+                    t0 = time.perf_counter(); idx[method] = knn(X, Y, method=method); runs.append(time.perf_counter() - t0)
+                t[method] = min(runs)
+            print(f"  d = {k:3d}, {nx:6d} x {ny:6d} (2^{np.log2(nx * ny):4.1f}): blas {t['blas']:6.3f}  cluster {t['cluster']:6.3f}  "
+                  f"-> auto: {_knn_method(nx, ny, k):7s}  same answer: {np.array_equal(idx['blas'], idx['cluster'])}", flush=True)
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--pairs", default="wolf,faust,david")
@@ -58,9 +86,11 @@ def main(argv=None):
     ap.add_argument("--space", default="source")
     ap.add_argument("--cache", default="/tmp/fmhamil_bench_cache")
     ap.add_argument("--no-exact", action="store_true", help="skip the exact run unless its result is cached")
+    ap.add_argument("--knn", action="store_true", help="time the nearest-neighbour methods instead (see above)")
     args = ap.parse_args(argv)
     d = find_data_dir()
     if d is None: sys.exit("reference meshes not found (../shared/data); set FMHAMIL_DATA")
+    if args.knn: return knn_table(d, args.cache)
     print(f"ZoomOut {args.k_init} -> {args.k_final}, step 1, space={args.space!r}; sampled: {args.samples} vertices per shape; "
           f"{os.cpu_count()} CPUs, OPENBLAS_NUM_THREADS={os.environ.get('OPENBLAS_NUM_THREADS', 'unset')}")
     for name in args.pairs.split(","):
