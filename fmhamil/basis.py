@@ -72,7 +72,7 @@ class Basis:
         mu = f", mu={self.mu:g}, potential={self.potential_name!r}" if self.kind == "hamiltonian" else ""
         return f"Basis({self.kind}, n={self.n}, k={self.k}{mu})"
 
-# %% ../nbs/03_basis.ipynb #f3e9e895
+# %% ../nbs/03_basis.ipynb #fe621a92
 import contextlib, os, sys, time
 
 import scipy.linalg
@@ -151,9 +151,9 @@ def _block_qr(Z:np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     "Z (n, b) = Q R with orthonormal Q: Cholesky QR twice (BLAS-3, ~5x faster than Householder for thin blocks), Householder if Z is nearly rank-deficient."
     try:
         R1 = np.linalg.cholesky(Z.T @ Z).T
-        Q = scipy.linalg.solve_triangular(R1, Z.T, trans="T").T
-        R2 = np.linalg.cholesky(Q.T @ Q).T
-        return scipy.linalg.solve_triangular(R2, Q.T, trans="T").T, R2 @ R1
+        Q = Z @ np.linalg.inv(R1)                           # a b×b inverse and a GEMM: faster than a thin triangular solve
+        R2 = np.linalg.cholesky(Q.T @ Q).T                  # the second pass restores orthogonality to rounding level
+        return Q @ np.linalg.inv(R2), R2 @ R1
     except np.linalg.LinAlgError:
         return np.linalg.qr(Z)
 
@@ -164,7 +164,7 @@ def _block_lanczos(solve, n:int, k:int, tol:float, b:int, max_steps:int|None, se
     m_max = min(n, max(8 * k + 400, 3 * b))               # measured need: 3–4k for k ≥ 100, up to 17k for k = 10
     if max_steps is not None: m_max = min(m_max, b * (max_steps + 1))
     rng = np.random.default_rng(seed)                       # fixed start block: deterministic
-    Q = np.empty((n, m_max))                                # C order: Q[:, :m]ᵀ Z and Q[:, :m] h are fastest so (measured)
+    Q = np.empty((n, m_max), order="F")                     # F order: each block is one contiguous slab (solves, local pass)
     H = np.zeros((m_max + b, m_max))
     Q[:, :b] = np.linalg.qr(rng.standard_normal((n, b)))[0]
     m, steps, check, last = b, 0, min(int(2.5 * k) + b, m_max), None
