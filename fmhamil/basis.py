@@ -72,7 +72,7 @@ class Basis:
         mu = f", mu={self.mu:g}, potential={self.potential_name!r}" if self.kind == "hamiltonian" else ""
         return f"Basis({self.kind}, n={self.n}, k={self.k}{mu})"
 
-# %% ../nbs/03_basis.ipynb #fe621a92
+# %% ../nbs/03_basis.ipynb #07539a61
 import contextlib, os, sys, time
 
 import scipy.linalg
@@ -270,6 +270,7 @@ def eigensolve(W:sp.spmatrix, a:np.ndarray, k:int, potential:np.ndarray|None=Non
     if method == "dense":
         t1 = time.perf_counter()
         theta, Y = scipy.linalg.eigh(S.toarray(), subset_by_index=[0, k - 1])
+        res = np.linalg.norm(S @ Y - Y * theta, axis=0) / max(np.abs(theta).max(), 1.0)
     else:
         solve, backend = _spd_solver(Sh)
         t1 = time.perf_counter()
@@ -305,12 +306,9 @@ def eigensolve(W:sp.spmatrix, a:np.ndarray, k:int, potential:np.ndarray|None=Non
                 theta, Y = _polish(solve, S, tau, Y)
                 res = np.linalg.norm(S @ Y - Y * theta, axis=0) / max(np.abs(theta).max(), 1.0)
                 if res.max() <= tol: break
-    X = d[:, None] * Y
+    # res: ‖S y − θ y‖ / max|θ|, which is the residual of the generalized problem in the A⁻¹ norm, (K x − θ A x)·A^{-1/2}
     order = np.argsort(theta)
-    theta, X = theta[order], X[:, order]
-    # residual of the generalized problem in the A^{-1} norm, relative to the spectral scale
-    R = (K @ X - a[:, None] * X * theta) * d[:, None]
-    res = np.linalg.norm(R, axis=0) / max(np.abs(theta).max(), 1.0)
+    theta, X, res = theta[order], d[:, None] * Y[:, order], res[order]
     if not np.all(res <= tol):
         bad = np.flatnonzero(~(res <= tol))
         raise ConvergenceError(f"{bad.size} eigenpairs have relative residual above {tol:g} (worst {np.nanmax(res):.2e}); "
