@@ -1,5 +1,6 @@
 """Tests of fmhamil.operators: cotangent stiffness W, lumped mass A, L = A^-1 W."""
 import numpy as np
+import scipy.linalg
 import pytest
 import scipy.sparse as sp
 from scipy.sparse.linalg import eigsh
@@ -143,8 +144,9 @@ def test_sphere_spectrum():
     r = 2.0
     S = icosphere(4, radius=r)
     for kind in MASS_KINDS:
-        lam = eigsh(stiffness(S), k=9, M=mass_matrix(S, kind), sigma=-1e-3, which="LM")[0]
-        lam = np.sort(lam)
+        # dense: exact; ARPACK (eigsh, random start, ncv = 19) sometimes misses a member of the 5-fold l = 2 cluster
+        lam = scipy.linalg.eigh(stiffness(S).toarray(), mass_matrix(S, kind).toarray(), eigvals_only=True,
+                                subset_by_index=[0, 8])
         assert abs(lam[0]) < 1e-8
         assert np.allclose(lam[1:4], 2 / r ** 2, rtol=0.01)     # l = 1, multiplicity 3
         assert np.allclose(lam[4:9], 6 / r ** 2, rtol=0.01)     # l = 2, multiplicity 5
