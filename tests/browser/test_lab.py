@@ -45,6 +45,18 @@ def shot(locator, path) -> np.ndarray:
     return picture(locator.screenshot(path=str(path)))
 
 
+def check_views(views, artifacts, prefix: str, at_least: int = 10) -> list:
+    "Screenshot every 3D view and assert each one rendered the mesh (non-blank, coloured); returns their statistics."
+    n = views.count()
+    assert n >= at_least, f"expected the tutorial's {at_least} 3D views, found {n}"
+    stats = []
+    for i in range(n):
+        s = rendered(shot(views.nth(i), artifacts / f"{prefix}_view{i:02d}.png"))
+        stats.append(s)
+        assert s["foreground"] > 0.02 and s["std"] > 0.01 and s["colours"] >= 8, f"{prefix} view {i} looks blank: {s}"
+    return stats
+
+
 def drag_check(page, views, artifacts, prefix: str, i: int = 0, j: int = 1) -> dict:
     """Drag view `i` sideways and compare screenshots of it and of its row neighbour `j` (views 0 and 1 are the tutorial's
     first `ViewRow`, source and target, whose cameras turn together) before and after; returns the mean changes and the stats."""
@@ -93,13 +105,7 @@ def test_tutorial_in_jupyterlab(lab, browser, artifacts):
     assert not errs, f"cells raised: {errs}"
     time.sleep(3)
     views = page.locator(VIEWS)
-    n = views.count()
-    assert n >= 10, f"expected the tutorial's 10 3D views, found {n}"
-    stats = []
-    for i in range(n):
-        s = rendered(shot(views.nth(i), artifacts / f"lab_view{i:02d}.png"))
-        stats.append(s)
-        assert s["foreground"] > 0.02 and s["std"] > 0.01 and s["colours"] >= 8, f"view {i} looks blank: {s}"
+    stats = check_views(views, artifacts, "lab")
     # drag the first view of the first row: it and its neighbour must both turn
     drag = drag_check(page, views, artifacts, "lab")
     # move the basis explorer's index slider in the page; the Hamiltonian view must change
@@ -113,7 +119,7 @@ def test_tutorial_in_jupyterlab(lab, browser, artifacts):
     after = shot(ham, artifacts / "lab_slider_after.png")
     diff = float(np.abs(after - before).max(-1).mean())
     label = box.locator(".widget-slider", has_text="index i").locator(".widget-readout").inner_text()
-    (artifacts / "lab_result.txt").write_text(f"run all: {run_s:.1f} s\nviews: {n}\nstats: {stats}\nslider readout after: {label}\n"
+    (artifacts / "lab_result.txt").write_text(f"run all: {run_s:.1f} s\nviews: {len(stats)}\nstats: {stats}\nslider readout after: {label}\n"
                                              f"mean abs change of the Hamiltonian view: {diff:.4f}\ndrag: {drag}\npage errors: {errors}\n")
     assert label.strip() != "3", "the slider did not move"
     assert diff > 0.005, f"moving the slider did not change the picture (mean change {diff:.4f})"

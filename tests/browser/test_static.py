@@ -6,7 +6,7 @@ import time
 
 import pytest
 
-from test_lab import VIEWS, assert_drag_turns_row, drag_check, rendered, shot
+from test_lab import VIEWS, assert_drag_turns_row, check_views, drag_check
 
 pytestmark = pytest.mark.browser
 
@@ -29,17 +29,11 @@ def test_static_export_renders_offline(exported, browser, artifacts):
     page.wait_for_function(f"document.querySelectorAll('{VIEWS} canvas, {VIEWS} img').length >= 10", timeout=180_000, polling=1000)
     time.sleep(3)
     views = page.locator(VIEWS)
-    n = views.count()
-    assert n >= 10
-    stats = []
-    for i in range(n):
-        s = rendered(shot(views.nth(i), artifacts / f"static_view{i:02d}.png"))
-        stats.append(s)
-        assert s["foreground"] > 0.02 and s["std"] > 0.01 and s["colours"] >= 8, f"static view {i} looks blank: {s}"
+    stats = check_views(views, artifacts, "static")
     # drag the first view: the cameras of its row turn (each canvas has OrbitControls on every camera of the row; they run
     # in the page, no kernel needed); the dragged view and its neighbour must both redraw, and still show the mesh
     drag = drag_check(page, views, artifacts, "static")
-    (artifacts / "static_result.txt").write_text(f"views: {n}\nstats: {stats}\nblocked requests: {blocked}\n"
+    (artifacts / "static_result.txt").write_text(f"views: {len(stats)}\nstats: {stats}\nblocked requests: {blocked}\n"
                                                 f"drag: {drag}\npage errors: {errors}\n")
     assert_drag_turns_row(drag, "static export")
     assert not errors, f"the page raised: {errors}"
