@@ -72,7 +72,7 @@ class Basis:
         mu = f", mu={self.mu:g}, potential={self.potential_name!r}" if self.kind == "hamiltonian" else ""
         return f"Basis({self.kind}, n={self.n}, k={self.k}{mu})"
 
-# %% ../nbs/03_basis.ipynb #07539a61
+# %% ../nbs/03_basis.ipynb #69cbeb0b
 import contextlib, os, sys, time
 
 import scipy.linalg
@@ -243,6 +243,10 @@ def _raise_shift(S:sp.csr_matrix, sigma:float, solve, b:int, bisections:int=8):
         else: lo, best = mid, f
     return lo, best
 
+def _residuals(S:sp.csr_matrix, Y:np.ndarray, theta:np.ndarray) -> np.ndarray:
+    "‖S y − θ y‖ / max(|θ|, 1) per pair: the residual of the generalized problem in the A⁻¹ norm, (K x − θ A x)·A^{-1/2}."
+    return np.linalg.norm(S @ Y - Y * theta, axis=0) / max(np.abs(theta).max(), 1.0)
+
 def eigensolve(W:sp.spmatrix, a:np.ndarray, k:int, potential:np.ndarray|None=None, mu:float=0.0,
                tol:float=1e-8, maxiter:int|None=None, method:str="lanczos", block:int=LANCZOS_BLOCK):
     "k smallest pairs of (W + mu·A·diag(v)) x = θ A x: (values (k,), vectors (n, k) A-orthonormal, info). `maxiter`: Lanczos steps (blocks of solves)."
@@ -265,14 +269,13 @@ def eigensolve(W:sp.spmatrix, a:np.ndarray, k:int, potential:np.ndarray|None=Non
     sigma = vmin - max(1.0, 1e-3 * abs(vmin))
     d = 1.0 / np.sqrt(a)
     S = sp.csr_matrix(K.multiply(d[:, None]).multiply(d[None, :]))       # A^{-1/2} K A^{-1/2}
-    Sh = sp.csr_matrix(S - sigma * sp.identity(n, format="csr"))
     backend, steps = "lapack", None
     if method == "dense":
         t1 = time.perf_counter()
         theta, Y = scipy.linalg.eigh(S.toarray(), subset_by_index=[0, k - 1])
-        res = np.linalg.norm(S @ Y - Y * theta, axis=0) / max(np.abs(theta).max(), 1.0)
+        res = _residuals(S, Y, theta)
     else:
-        solve, backend = _spd_solver(Sh)
+        solve, backend = _spd_solver(S - sigma * sp.identity(n, format="csr"))
         t1 = time.perf_counter()
         if method == "arpack":
             OPinv = sla.LinearOperator((n, n), matvec=solve, matmat=solve, dtype=np.float64)
@@ -284,7 +287,7 @@ def eigensolve(W:sp.spmatrix, a:np.ndarray, k:int, potential:np.ndarray|None=Non
                 except sla.ArpackNoConvergence as e:
                     raise ConvergenceError(f"the eigensolver found only {len(e.eigenvalues)} of {k} eigenpairs before maxiter; "
                                            "raise maxiter, ask for fewer functions, or check the mesh with fmhamil.mesh.check_mesh.") from None
-                res = np.linalg.norm(S @ Y - Y * theta, axis=0) / max(np.abs(theta).max(), 1.0)
+                res = _residuals(S, Y, theta)
                 if res.max() <= tol: break
         else:
             b = int(min(block, max(1, (n - 1) // 4)))
@@ -304,9 +307,8 @@ def eigensolve(W:sp.spmatrix, a:np.ndarray, k:int, potential:np.ndarray|None=Non
                     raise ConvergenceError(f"block Lanczos did not converge in {steps} steps of {b} solves; raise maxiter, "
                                            "ask for fewer functions, or check the mesh with fmhamil.mesh.check_mesh.")
                 theta, Y = _polish(solve, S, tau, Y)
-                res = np.linalg.norm(S @ Y - Y * theta, axis=0) / max(np.abs(theta).max(), 1.0)
+                res = _residuals(S, Y, theta)
                 if res.max() <= tol: break
-    # res: ‖S y − θ y‖ / max|θ|, which is the residual of the generalized problem in the A⁻¹ norm, (K x − θ A x)·A^{-1/2}
     order = np.argsort(theta)
     theta, X, res = theta[order], d[:, None] * Y[:, order], res[order]
     if not np.all(res <= tol):
