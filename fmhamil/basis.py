@@ -12,8 +12,8 @@ import numpy as np
 from .errors import ShapeError, as_vertex_array
 
 # %% auto #0
-__all__ = ['EIGEN_METHODS', 'LANCZOS_BLOCK', 'DENSE_MAX_N', 'POTENTIALS', 'NORMALIZATIONS', 'Basis', 'lanczos_size', 'eigensolve',
-           'cache_dir', 'lbo_basis', 'hamiltonian_potential', 'participation', 'hamiltonian_basis',
+__all__ = ['EIGEN_METHODS', 'LANCZOS_BLOCK', 'DENSE_MAX_N', 'GUARD_TOL', 'POTENTIALS', 'NORMALIZATIONS', 'Basis', 'lanczos_size',
+           'eigensolve', 'cache_dir', 'lbo_basis', 'hamiltonian_potential', 'participation', 'hamiltonian_basis',
            'ReducedHamiltonian', 'principal_angles']
 
 # %% ../nbs/03_basis.ipynb #d12655da
@@ -72,7 +72,7 @@ class Basis:
         mu = f", mu={self.mu:g}, potential={self.potential_name!r}" if self.kind == "hamiltonian" else ""
         return f"Basis({self.kind}, n={self.n}, k={self.k}{mu})"
 
-# %% ../nbs/03_basis.ipynb #69cbeb0b
+# %% ../nbs/03_basis.ipynb #ee662284
 import contextlib, os, sys, time
 
 import scipy.linalg
@@ -138,6 +138,7 @@ def lanczos_size(k:int, n:int) -> int:
 EIGEN_METHODS = ("lanczos", "arpack", "dense")
 LANCZOS_BLOCK = 16    # block size: wide enough for BLAS-3 speed and for clusters of up to 16 (near-)equal eigenvalues
 DENSE_MAX_N = 400     # below this a dense eigh is faster than any Krylov method
+GUARD_TOL = 100.0     # the b guard pairs beyond k converge to GUARD_TOL·tol (see _block_lanczos)
 
 def _orthonormal_fill(Q:np.ndarray, r:int, rng) -> np.ndarray:
     "r random unit vectors orthogonal to the columns of Q (n, m) and to each other (used when Lanczos breaks down)."
@@ -189,10 +190,13 @@ def _block_lanczos(solve, n:int, k:int, tol:float, b:int, max_steps:int|None, se
         if m >= check or full or m == n:
             # converge b pairs beyond the k wanted: an unconverged Ritz value lies *below* its eigenvalue, so a lagging
             # member of a cluster at the k-th place could otherwise swap with a converged outsider (seen on the sphere)
+            # (these b only to GUARD_TOL·tol: they must be ranked right, not be accurate)
             kc = min(k + b, m)
             tau, U = scipy.linalg.eigh(0.5 * (H[:m, :m] + H[:m, :m].T), subset_by_index=[m - kc, m - 1])
             tau, U = tau[::-1], U[:, ::-1]
-            err = float((np.linalg.norm(R @ U[c0:m], axis=0) / np.abs(tau)).max())
+            rel = np.linalg.norm(R @ U[c0:m], axis=0) / np.abs(tau)
+            rel[k:] /= GUARD_TOL
+            err = float(rel.max())
             if err <= tol or full or m == n:
                 return tau[:k], Q[:, :m] @ U[:, :k], steps, bool(err <= tol or m == n)
             # next check where the observed geometric decay of the error should reach tol (8–15 % further)
@@ -213,10 +217,10 @@ def _polish(solve, S:sp.csr_matrix, tau:np.ndarray, Y:np.ndarray):
     except np.linalg.LinAlgError:
         raise ConvergenceError("block Lanczos returned linearly dependent Ritz vectors; check the mesh with "
                                "fmhamil.mesh.check_mesh, or use method='arpack'.") from None
-    Y1 = scipy.linalg.solve_triangular(L, Y1.T, lower=True).T
-    G = Y1.T @ (S @ Y1)
+    Li = scipy.linalg.solve_triangular(L, np.eye(L.shape[0]), lower=True)   # L⁻¹ (k, k): Y1 L⁻ᵀ is orthonormal
+    G = Li @ (Y1.T @ (S @ Y1)) @ Li.T                      # Rayleigh–Ritz in k×k space: one (n, k) product at the end
     theta, U = np.linalg.eigh(0.5 * (G + G.T))
-    return theta, Y1 @ U
+    return theta, Y1 @ (Li.T @ U)
 
 def _try_factor(S:sp.csr_matrix, shift:float):
     "A solve with S − shift·I if that is positive definite (CHOLMOD's factorisation is the proof), else None."
