@@ -72,7 +72,7 @@ class Basis:
         mu = f", mu={self.mu:g}, potential={self.potential_name!r}" if self.kind == "hamiltonian" else ""
         return f"Basis({self.kind}, n={self.n}, k={self.k}{mu})"
 
-# %% ../nbs/03_basis.ipynb #ee662284
+# %% ../nbs/03_basis.ipynb #41936e2c
 import contextlib, os, sys, time
 
 import scipy.linalg
@@ -211,7 +211,7 @@ def _block_lanczos(solve, n:int, k:int, tol:float, b:int, max_steps:int|None, se
 def _polish(solve, S:sp.csr_matrix, tau:np.ndarray, Y:np.ndarray):
     "One step of inverse iteration on the Ritz vectors Y (n, k), then a Rayleigh–Ritz with S: (θ (k,) ascending, Y (n, k))."
     # the Lanczos vectors carry high-frequency rounding error that S amplifies into the residual; solving with the smooth
-    # Ritz vectors damps it by τ_high / τ (measured on david, k = 150: residual 6e-9 -> 6e-12), for one block solve
+    # Ritz vectors damps it by τ_high / τ (measured on david, k = 100: residual 3e-6 -> 1e-9), for one block solve
     Y1 = solve(Y) / tau                                     # ≈ Y: columns of norm ~1, so one Cholesky QR is accurate
     try: L = np.linalg.cholesky(Y1.T @ Y1)
     except np.linalg.LinAlgError:
