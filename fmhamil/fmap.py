@@ -37,12 +37,17 @@ def face_gradient(mesh:TriMesh) -> sp.csr_matrix:
     cols = np.broadcast_to(F[:, :, None], (m, 3, 3))
     return sp.csr_matrix((g.ravel(), (rows.ravel(), cols.ravel())), shape=(3 * m, mesh.n_vertices))
 
-# %% ../nbs/05_fmap.ipynb #925dd656
-_CHUNK_BYTES = 64 * 2 ** 20
+# %% ../nbs/05_fmap.ipynb #652dd175
+_BLOCK_BYTES = 16 * 2 ** 20
 
-def _chunks(d:int, per:int):
-    step = max(1, _CHUNK_BYTES // max(8 * per, 1))
-    return [slice(i, min(i + step, d)) for i in range(0, d, step)]
+def _row_blocks(n:int, per_row:int):
+    "Slices of n rows, each block of about _BLOCK_BYTES when a row holds `per_row` float64 values (at least 64 rows)."
+    step = max(64, _BLOCK_BYTES // max(8 * per_row, 1))
+    return [slice(i, min(i + step, n)) for i in range(0, n, step)]
+
+def _stack(acc:np.ndarray, d:int, k:int) -> np.ndarray:
+    "The (k, d·k) accumulator as a C-ordered (d, k, k) operator stack."
+    return np.ascontiguousarray(acc.reshape(k, d, k).transpose(1, 0, 2))
 
 def _basis_block(basis:Basis, k:int|None, name:str) -> np.ndarray:
     if not isinstance(basis, Basis):
@@ -61,11 +66,12 @@ def multiplicative_operators(basis:Basis, F, k:int|None=None) -> np.ndarray:
     n, k = Phi.shape
     F = as_vertex_array(F, n, "descriptors").reshape(n, -1)
     aF = basis.mass[:, None] * F
-    out = np.empty((F.shape[1], k, k))
-    for s in _chunks(F.shape[1], n * k):                       # chunks of descriptors, not vertices
-        Z = aF[:, s, None] * Phi[:, None, :]                   # (n, c, k)
-        out[s] = (Phi.T @ Z.reshape(n, -1)).reshape(k, -1, k).transpose(1, 0, 2)
-    return out
+    d = F.shape[1]
+    acc = np.zeros((k, d * k))
+    for s in _row_blocks(n, d * k):
+        Z = aF[s, :, None] * Phi[s, None, :]                   # (b, d, k): a_v f_d(v) φ_l(v)
+        acc += Phi[s].T @ Z.reshape(Z.shape[0], -1)
+    return _stack(acc, d, k)
 
 def _check_mesh_for(mesh:TriMesh, basis:Basis, name:str):
     if not isinstance(mesh, TriMesh):
@@ -93,18 +99,19 @@ def orientation_operators(mesh:TriMesh, basis:Basis, F, k:int|None=None) -> np.n
     nrm = N / np.where(w > 0, w, 1.0)[:, None]
     GPhi = (G @ Phi).reshape(m, 3, k)
     GF = (G @ F).reshape(m, 3, -1)                             # (m, 3, d): ∇f per face
-    # n × ∇f, laid out (d, m, 3) so that each descriptor's field is contiguous
+    # n × ∇f per face, (m, d, 3)
     X = np.stack([nrm[:, 1, None] * GF[:, 2] - nrm[:, 2, None] * GF[:, 1],
                   nrm[:, 2, None] * GF[:, 0] - nrm[:, 0, None] * GF[:, 2],
-                  nrm[:, 0, None] * GF[:, 1] - nrm[:, 1, None] * GF[:, 0]], axis=-1).transpose(1, 0, 2).copy()
+                  nrm[:, 0, None] * GF[:, 1] - nrm[:, 1, None] * GF[:, 0]], axis=-1)
     # split each face integral |F|·h between its three vertices: Ψ (m, k), row F = |F|/3 · Σ_{v∈F} φ(v)
     Psi = (w / 6)[:, None] * Phi[mesh.faces].sum(1)
-    out = np.empty((F.shape[1], k, k))
-    for s in _chunks(F.shape[1], m * k):
-        # ⟨n × ∇f, ∇φ_l⟩ per face, (m, c, k); einsum, not a batched 3-wide matmul (~8x slower) or a sparse product
-        h = np.einsum("dmc,mck->mdk", X[s], GPhi)
-        out[s] = (Psi.T @ h.reshape(m, -1)).reshape(k, -1, k).transpose(1, 0, 2)
-    return out
+    d = F.shape[1]
+    acc = np.zeros((k, d * k))
+    for s in _row_blocks(m, d * k):
+        # ⟨n × ∇f_d, ∇φ_l⟩ on the block's faces, (b, d, k): a batched (d, 3) × (3, k) matmul (4–5x faster than einsum)
+        h = np.matmul(X[s], GPhi[s])
+        acc += Psi[s].T @ h.reshape(h.shape[0], -1)
+    return _stack(acc, d, k)
 
 # %% ../nbs/05_fmap.ipynb #39f3a771
 class FMapProblem:
