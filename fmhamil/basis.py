@@ -72,8 +72,8 @@ class Basis:
         mu = f", mu={self.mu:g}, potential={self.potential_name!r}" if self.kind == "hamiltonian" else ""
         return f"Basis({self.kind}, n={self.n}, k={self.k}{mu})"
 
-# %% ../nbs/03_basis.ipynb #41936e2c
-import contextlib, os, sys, time
+# %% ../nbs/03_basis.ipynb #1f1f1c1a
+import contextlib, os, sys, tempfile, threading, time
 
 import scipy.linalg
 import scipy.sparse as sp
@@ -81,21 +81,36 @@ import scipy.sparse.linalg as sla
 
 from .errors import ConvergenceError, OptionError
 
+_C_OUTPUT_LOCK, _c_output = threading.RLock(), threading.local()
+
 @contextlib.contextmanager
 def _quiet_c_output():
-    "Silence C-level writes to the process's stdout and stderr (CHOLMOD prints a warning for each matrix it finds indefinite)."
-    for stream in (sys.stdout, sys.stderr):
-        try: stream.flush()
-        except Exception: pass
-    try: saved = [(fd, os.dup(fd)) for fd in (1, 2)]   # the OS descriptors: notebook kernels replace sys.stdout
-    except OSError: yield; return
-    null = os.open(os.devnull, os.O_WRONLY)
-    try:
-        for fd, _ in saved: os.dup2(null, fd)
-        yield
-    finally:
-        for fd, dup in saved: os.dup2(dup, fd); os.close(dup)
-        os.close(null)
+    "Drop CHOLMOD's C-level warnings (one per matrix it finds indefinite) from the process's stdout/stderr; anything else written meanwhile is passed on."
+    # fds 1 and 2 belong to the whole process: they go to temporary files for the duration, then every line that is
+    # not CHOLMOD's is written back, so output of another thread (fmhamil.parallel.both) is delayed, never lost.
+    # The lock serialises the windows (two overlapping ones would restore each other's redirection).
+    with _C_OUTPUT_LOCK:
+        if getattr(_c_output, "active", False): yield; return      # nested in this thread: already redirected
+        for stream in (sys.stdout, sys.stderr):
+            try: stream.flush()
+            except Exception: pass
+        try: saved = [(fd, os.dup(fd), tempfile.TemporaryFile()) for fd in (1, 2)]   # the OS descriptors: a notebook kernel's sys.stdout is not fd 1
+        except OSError: yield; return
+        try:
+            for fd, _, tmp in saved: os.dup2(tmp.fileno(), fd)
+            _c_output.active = True
+            yield
+        finally:
+            _c_output.active = False
+            for stream in (sys.stdout, sys.stderr):
+                try: stream.flush()
+                except Exception: pass
+            for fd, dup, tmp in saved:
+                os.dup2(dup, fd); os.close(dup)
+                tmp.seek(0)
+                kept = b"".join(line for line in tmp.read().splitlines(keepends=True) if not line.startswith(b"CHOLMOD "))
+                if kept: os.write(fd, kept)
+                tmp.close()
 
 def _spd_solver(M:sp.spmatrix):
     "(solve, backend) applying M^{-1} to (n,) or (n, r) arrays for a sparse SPD M: CHOLMOD (via the cholespy wheel) when installed, else SuperLU."

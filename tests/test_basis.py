@@ -219,3 +219,28 @@ def test_wolf_basis(wolf):
     B = lbo_basis(wolf, 100, cache=False)
     assert B.orthonormality_error() < 1e-9 and _generalized_residual(wolf, B) < 1e-8
 
+
+
+def test_cholmod_warnings_dropped_other_output_kept():
+    # CHOLMOD prints a C-level warning for an indefinite matrix; it is dropped, while what another thread writes
+    # to the same process-wide descriptors meanwhile (fmhamil.parallel.both runs two shapes at once) comes through
+    import subprocess, sys, textwrap
+    code = textwrap.dedent("""
+        import threading, time, scipy.sparse as sp
+        from fmhamil.basis import _spd_solver, _quiet_c_output
+        from fmhamil.errors import ConvergenceError
+        def other():
+            for i in range(5): print(f"other thread line {i}", flush=True); time.sleep(0.01)
+        t = threading.Thread(target=other)
+        with _quiet_c_output():                      # nested windows in one thread do not deadlock
+            t.start()
+            try: _spd_solver(sp.diags([1.0, -1.0, 2.0]))
+            except ConvergenceError as e: print("ours:", e, flush=True)
+            t.join()
+        print("after", flush=True)
+    """)
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    assert "CHOLMOD" not in r.stdout + r.stderr
+    assert all(f"other thread line {i}" in r.stdout for i in range(5))
+    assert "ours: the shifted operator is not positive definite" in r.stdout and r.stdout.rstrip().endswith("after")
