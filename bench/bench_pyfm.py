@@ -13,8 +13,10 @@ Every (library, setting, pair) runs in a fresh subprocess, so that its peak memo
 interpreter, the meshes and the run) is its own and no cache is shared. Libraries:
 
 * fmhamil: `fmhamil.match.match(source, target, cache=False)`, the 'default' protocol (printed below). Its stages
-  come from Correspondence.timings; 'operators' is the bases stage less the eigen-solves (Basis.info factor_time +
-  solve_time), and 'orientation' is the choice between the preserving and the mirror candidate.
+  come from Correspondence.timings; 'operators' is the time to build the unit-area meshes' W and A of both shapes,
+  measured once before match (match builds them again inside its bases stage, where the two shapes now run side
+  by side, so the eigen-solve times of Basis.info no longer add up to the stage), 'bases' the bases stage less
+  that, and 'orientation' the choice between the preserving and the mirror candidate.
 * pyFM, on the same vertex/face arrays (TriMesh(..., area_normalize=True, center=True)). pyFM's point map goes from
   its second mesh to its first, so a source -> target map is FunctionalMapping(target, source).get_p2p(FM) (checked
   on the synthetic pair: the other order scores like a random map). w_orient = 1 in both settings:
@@ -121,13 +123,16 @@ def evaluate(target, p2p, gt, out: dict):
 
 
 def run_fmhamil(source, target, gt) -> dict:
+    from fmhamil.basis import _unit_operators
     from fmhamil.match import match
+    t0 = time.perf_counter()
+    for m in (source, target): _unit_operators(m)
+    ops = time.perf_counter() - t0
     t0, c0 = time.perf_counter(), time.process_time()
     corr = match(source, target, cache=False)
     wall, cpu = time.perf_counter() - t0, time.process_time() - c0
     T = dict(corr.timings)
-    eig = sum(B.info.get("factor_time", 0.0) + B.info.get("solve_time", 0.0) for B in (corr.basis_source, corr.basis_target))
-    st = dict(operators=T["bases"] - eig, bases=eig, descriptors=T["descriptors"], fit=T["fit"],
+    st = dict(operators=ops, bases=max(T["bases"] - ops, 0.0), descriptors=T["descriptors"], fit=T["fit"],
               orientation=T.get("orientation", 0.0), refine=T["refine"], conversion=T["conversion"])
     out = dict(stages=st, total=sum(st.values()), cpu_total=cpu, wall_match=wall, peak_rss_match_mb=rss_mb(),
                info=dict(chosen=corr.info.get("chosen"), k_basis=corr.params.get("k_basis"),

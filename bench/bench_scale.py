@@ -9,7 +9,8 @@ an .npz under --work. Each (n, repeat) runs in a fresh subprocess (own peak memo
 'default' protocol of fmhamil.match (printed below) and k = max(k, k_final) basis functions:
 
   operators    normalize_unit_area + stiffness + mass (W, A), both meshes
-  bases        fmhamil.basis.lbo_basis(mesh, k, cache=False), both meshes (this includes its own W, A; 'eigen' is
+  bases        fmhamil.basis.lbo_basis(mesh, k, cache=False), both meshes one after the other (match runs them side by
+               side since 00b_parallel; this includes its own W, A; 'eigen' is
                the eigen-solve alone, Basis.info factor_time + solve_time)
   descriptors, fit, orientation, refine, conversion
                Correspondence.timings of match(source, target, basis_source=Bs, basis_target=Bt)

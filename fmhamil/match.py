@@ -237,7 +237,7 @@ def _refine(C0:np.ndarray, Bs:Basis, Bt:Basis, p:dict):
     T = fmap_to_p2p(C0, Bs.truncate(k), Bt.truncate(k))
     return C0, T, 0.0, time.perf_counter() - t0
 
-# %% ../nbs/05b_match.ipynb #cbf20cb9
+# %% ../nbs/05b_match.ipynb #73018b94
 def match(source:TriMesh, target:TriMesh, protocol:str="default", *, basis:str|None=None, k:int|None=None,
           mu:float|None=None, potential=None, normalize:str|None=None, descriptors=None, n_descr:int|None=None,
           n_keep:int|None=None, alpha:float|None=None, w_dcomm:float|None=None, w_orient:float|None=None,
@@ -259,6 +259,9 @@ def match(source:TriMesh, target:TriMesh, protocol:str="default", *, basis:str|N
     t0 = time.perf_counter()
     user = (basis_source is not None, basis_target is not None)
     if any(user) and not all(user): raise OptionError("pass both basis_source and basis_target, or neither.")
+    # an eigen-solve's peak memory is about its Lanczos vectors and factor, 8·n·(4k + 300) bytes (measured: +1.7 GB
+    # when the two 200k-vertex solves run side by side): both() runs them one after the other if memory is short
+    peak = 8 * max(source.n_vertices, target.n_vertices) * (4 * k_need + 300)
     if all(user):
         Bs, Bt = _check_basis(basis_source, source, k_need, "basis_source"), _check_basis(basis_target, target, k_need, "basis_target")
         p["basis"] = Bs.kind
@@ -268,9 +271,9 @@ def match(source:TriMesh, target:TriMesh, protocol:str="default", *, basis:str|N
                 raise ShapeError(f"{k_need} basis functions requested but the {nm} has only {m.n_vertices} vertices; lower k / k_final.")
         # the two shapes side by side: an eigen-solve leaves the second core mostly idle (fmhamil.parallel)
         Bs, Bt = both(lambda m: compute_basis(m, p["basis"], k_need, p["mu"], p["potential"], p["normalize"], cache),
-                      source, target)
+                      source, target, memory=peak)
     need_lbo = isinstance(p["descriptors"], str) and Bs.kind != "lbo"
-    Ds, Dt = both(lambda m: lbo_basis(m, k_need, cache=cache), source, target) if need_lbo else (Bs, Bt)
+    Ds, Dt = both(lambda m: lbo_basis(m, k_need, cache=cache), source, target, memory=peak) if need_lbo else (Bs, Bt)
     timings["bases"] = time.perf_counter() - t0
     # 2. descriptors
     t0 = time.perf_counter()

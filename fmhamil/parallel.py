@@ -10,9 +10,9 @@ import threading
 from concurrent.futures import ThreadPoolExecutor
 
 # %% auto #0
-__all__ = ['n_threads', 'both']
+__all__ = ['n_threads', 'available_memory', 'both']
 
-# %% ../nbs/00b_parallel.ipynb #e366c401
+# %% ../nbs/00b_parallel.ipynb #854311fb
 _inside = threading.local()
 
 def n_threads() -> int:
@@ -25,9 +25,22 @@ def n_threads() -> int:
     except AttributeError: cores = os.cpu_count() or 1
     return 2 if cores >= 2 else 1
 
-def both(f, x, y):
-    "(f(x), f(y)), in two threads (one BLAS thread each) when `n_threads()` allows; serially when nested or on one core."
+def available_memory() -> int|None:
+    "Bytes of memory the system can still give this process without swapping (Linux: MemAvailable), or None if unknown."
+    try:
+        with open("/proc/meminfo") as fh:
+            for line in fh:
+                if line.startswith("MemAvailable:"): return int(line.split()[1]) * 1024
+    except (OSError, ValueError, IndexError): pass
+    try: return os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+    except (ValueError, OSError, AttributeError): return None
+
+def both(f, x, y, memory:int=0):
+    "(f(x), f(y)), in two threads (one BLAS thread each) when `n_threads()` allows and twice `memory` (bytes one call needs at its peak) is available; else serially."
     if getattr(_inside, "active", False) or n_threads() < 2:
+        return f(x), f(y)
+    avail = available_memory() if memory else None
+    if avail is not None and avail < 2 * memory:    # two peaks at once could swap or fail: one after the other
         return f(x), f(y)
     from threadpoolctl import threadpool_limits
 

@@ -152,3 +152,15 @@ def test_orientation_handling_beats_none_on_faust(data_dir):
     a_on = acc(match(p.source, p.target, cache=False))
     a_off = acc(match(p.source, p.target, orientation="none", cache=False))
     assert a_on >= FAUST_ACC_BOUND and a_on > a_off + 0.1
+
+
+def test_side_by_side_equals_serial(pair, monkeypatch):
+    # the source and target halves run in two threads (fmhamil.parallel.both): the same map as one after the other
+    from threadpoolctl import threadpool_limits
+    with threadpool_limits(limits=1, user_api="blas"):     # a BLAS result may depend on its thread count
+        monkeypatch.setenv("FMHAMIL_THREADS", "1")
+        serial = match(pair.source, pair.target, cache=False)
+        monkeypatch.setenv("FMHAMIL_THREADS", "2")
+        side = match(pair.source, pair.target, cache=False)
+    assert np.array_equal(serial.p2p, side.p2p) and np.array_equal(serial.C, side.C)
+    assert np.array_equal(serial.basis_target.vectors, side.basis_target.vectors)
