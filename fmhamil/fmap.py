@@ -114,7 +114,7 @@ def orientation_operators(mesh:TriMesh, basis:Basis, F, k:int|None=None) -> np.n
         acc += Psi[s].T @ h.reshape(h.shape[0], -1)
     return _stack(acc, d, k)
 
-# %% ../nbs/05_fmap.ipynb #a3af3b46
+# %% ../nbs/05_fmap.ipynb #51449cf6
 class FMapProblem:
     "Reduced data of a functional-map problem source → target: A (k_s, d), B (k_t, d), scaled eigenvalues, operator stacks on demand."
     def __init__(self, source_mesh:TriMesh|None, target_mesh:TriMesh|None, Bs:Basis, Bt:Basis, F_s, F_t,
@@ -182,8 +182,11 @@ class FMapProblem:
             else:
                 if self.source_mesh is None or self.target_mesh is None:
                     raise OptionError("the orientation term needs the meshes: build FMapProblem(source_mesh, target_mesh, ...).")
+                # peak of one: the face arrays ∇Φ (3k per face), ∇f, n × ∇f (3d each), Ψ (k): 8·m·(4k + 6d) bytes
+                m = max(self.source_mesh.n_faces, self.target_mesh.n_faces)
                 ops = both(lambda a: orientation_operators(*a), (self.source_mesh, self.Bs, F_s, self.k_s),
-                           (self.target_mesh, self.Bt, F_t, self.k_t))
+                           (self.target_mesh, self.Bt, F_t, self.k_t),
+                           memory=8 * m * (4 * max(self.k_s, self.k_t) + 6 * F_s.shape[1]))
             if self.normalize_ops:
                 # one constant per descriptor, shared by both shapes: RMS size of a column, like the identity's
                 c = 0.5 * (np.linalg.norm(ops[0], axis=(1, 2)) / np.sqrt(self.k_s) + np.linalg.norm(ops[1], axis=(1, 2)) / np.sqrt(self.k_t))
