@@ -13,8 +13,8 @@ from .errors import ShapeError, as_vertex_array
 
 # %% auto #0
 __all__ = ['EIGEN_METHODS', 'LANCZOS_BLOCK', 'DENSE_MAX_N', 'GUARD_TOL', 'POTENTIALS', 'NORMALIZATIONS', 'Basis', 'lanczos_size',
-           'eigensolve', 'cache_dir', 'lbo_basis', 'hamiltonian_potential', 'participation', 'hamiltonian_basis',
-           'ReducedHamiltonian', 'principal_angles']
+           'solve_memory', 'eigensolve', 'cache_dir', 'lbo_basis', 'hamiltonian_potential', 'participation',
+           'hamiltonian_basis', 'ReducedHamiltonian', 'principal_angles']
 
 # %% ../nbs/03_basis.ipynb #d12655da
 @dataclass(eq=False)
@@ -72,7 +72,7 @@ class Basis:
         mu = f", mu={self.mu:g}, potential={self.potential_name!r}" if self.kind == "hamiltonian" else ""
         return f"Basis({self.kind}, n={self.n}, k={self.k}{mu})"
 
-# %% ../nbs/03_basis.ipynb #1f1f1c1a
+# %% ../nbs/03_basis.ipynb #0b47c3cf
 import contextlib, os, sys, tempfile, threading, time
 
 import scipy.linalg
@@ -265,6 +265,11 @@ def _raise_shift(S:sp.csr_matrix, sigma:float, solve, b:int, bisections:int=8):
 def _residuals(S:sp.csr_matrix, Y:np.ndarray, theta:np.ndarray) -> np.ndarray:
     "‖S y − θ y‖ / max(|θ|, 1) per pair: the residual of the generalized problem in the A⁻¹ norm, (K x − θ A x)·A^{-1/2}."
     return np.linalg.norm(S @ Y - Y * theta, axis=0) / max(np.abs(theta).max(), 1.0)
+
+def solve_memory(n:int, k:int) -> int:
+    "About the peak bytes of `eigensolve` for k pairs on n vertices: the Lanczos vectors it touches and the factor, 8·n·(4k + 300)."
+    # measured: two 200k-vertex k = 150 solves side by side (fmhamil.parallel.both) raise the peak by 1.7 GB
+    return 8 * int(n) * (4 * int(k) + 300)
 
 def eigensolve(W:sp.spmatrix, a:np.ndarray, k:int, potential:np.ndarray|None=None, mu:float=0.0,
                tol:float=1e-8, maxiter:int|None=None, method:str="lanczos", block:int=LANCZOS_BLOCK):

@@ -18,7 +18,7 @@ from .data import as_p2p
 __all__ = ['KNN_METHODS', 'TREE_MAX_DIM', 'CLUSTER_MAX_DIM', 'CLUSTER_MIN_PAIRS', 'CLUSTER_HIGH_DIM_PAIRS', 'CLUSTER_MIN_SHARE',
            'SPACES', 'FINAL_STEPS', 'knn', 'p2p_to_fmap', 'fmap_to_p2p', 'icp_refine', 'zoomout']
 
-# %% ../nbs/05a_pointmap.ipynb #030a3691
+# %% ../nbs/05a_pointmap.ipynb #66ac54c8
 KNN_METHODS = ("auto", "tree", "blas", "cluster")
 TREE_MAX_DIM = 8              # kd-trees beat brute force up to about this dimension, on any data
 CLUSTER_MAX_DIM = 100         # up to this dimension the pruned search wins from CLUSTER_MIN_PAIRS pairs ...
@@ -47,6 +47,11 @@ def _pow2_below(x:float) -> float:
     "The power of two 2^-e with x·2^-e <= 1 (1 for x = 0): scaling by it is exact."
     return 2.0 ** -np.ceil(np.log2(x)) if x > 0 else 1.0
 
+def _screen_err(xn, ymax:float, d:int):
+    "Bound on |float32 ‖y‖² − 2x·y − exact| for queries of norms xn against references of norm <= ymax (screening units, d dimensions)."
+    # the (d+1)-term products, the rounding of x, y, ‖y‖², underflow
+    return (d + 4) * _U32 * 1.01 * (2 * xn * ymax + ymax * ymax) + (d + 4) * 2.0 ** -120
+
 class _Screen:
     "Float32 screening of X (n_x, d) against Y (n_y, d), and the exact float64 re-check of its candidates."
     def __init__(self, X:np.ndarray, Y:np.ndarray):
@@ -62,9 +67,9 @@ class _Screen:
         np.multiply(X, self.f, out=self.Xa[:, :d], casting="unsafe"); self.Xa[:, d] = 1
         self.Ya = np.empty((Y.shape[0], d + 1), np.float32)            # [−2y, ‖y‖²]
         np.multiply(Y, -2.0 * self.f, out=self.Ya[:, :d], casting="unsafe"); self.Ya[:, d] = self.yn ** 2
-        # |float32 value − exact ‖y‖² − 2x·y| <= err: the (d+1)-term products, the rounding of x, y, ‖y‖², underflow
+        # |float32 value − exact ‖y‖² − 2x·y| <= err
         ymax = self.yn.max()
-        self.err = (d + 4) * _U32 * 1.01 * (2 * self.xn * ymax + ymax * ymax) + (d + 4) * 2.0 ** -120
+        self.err = _screen_err(self.xn, ymax, d)
         self.margin = 2 * self.err                                       # a value this far above the minimum may still win
         self.run = np.full(X.shape[0], np.inf)                          # smallest screened value per query
         self.idx = np.zeros(X.shape[0], np.int64); self.val = np.full(X.shape[0], np.inf)   # exact incumbents
@@ -157,7 +162,7 @@ def _cluster_nn(X:np.ndarray, Y:np.ndarray, chunk:int=512, n_clusters:int|None=N
     c0 = _nearest_centre(S.Xa, Ca)                                      # group queries by their nearest centre
     qo = np.argsort(c0, kind="stable"); qb = np.searchsorted(c0[qo], np.arange(m + 1))
     x2, err, cn = S.xn ** 2, S.err, S.yn[ci]
-    cerr = (d + 4) * _U32 * 1.01 * (2 * cn * S.yn.max() + S.yn.max() ** 2) + (d + 4) * 2.0 ** -120   # err of a centre as query
+    cerr = _screen_err(cn, S.yn.max(), d)                              # err of a centre as query
     for g in np.flatnonzero(np.diff(qb)):                               # a loop over cells, not points
         for a in range(qb[g], qb[g + 1], chunk):
             q = qo[a:min(a + chunk, qb[g + 1])]; Xg = S.Xa[q]
