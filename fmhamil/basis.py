@@ -72,7 +72,7 @@ class Basis:
         mu = f", mu={self.mu:g}, potential={self.potential_name!r}" if self.kind == "hamiltonian" else ""
         return f"Basis({self.kind}, n={self.n}, k={self.k}{mu})"
 
-# %% ../nbs/03_basis.ipynb #0b47c3cf
+# %% ../nbs/03_basis.ipynb #bc369d08
 import contextlib, os, sys, tempfile, threading, time
 
 import scipy.linalg
@@ -207,8 +207,9 @@ def _block_lanczos(solve, n:int, k:int, tol:float, b:int, max_steps:int|None, se
             # member of a cluster at the k-th place could otherwise swap with a converged outsider (seen on the sphere)
             # (these b only to GUARD_TOL·tol: they must be ranked right, not be accurate)
             kc = min(k + b, m)
-            tau, U = scipy.linalg.eigh(0.5 * (H[:m, :m] + H[:m, :m].T), subset_by_index=[m - kc, m - 1])
-            tau, U = tau[::-1], U[:, ::-1]
+            # every pair by divide and conquer: twice as fast as the subset driver at these sizes (m = 352: 10 ms vs 19 ms)
+            tau, U = scipy.linalg.eigh(0.5 * (H[:m, :m] + H[:m, :m].T), driver="evd", check_finite=False)
+            tau, U = tau[::-1][:kc], U[:, ::-1][:, :kc]
             rel = np.linalg.norm(R @ U[c0:m], axis=0) / np.abs(tau)
             rel[k:] /= GUARD_TOL
             err = float(rel.max())

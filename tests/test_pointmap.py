@@ -8,7 +8,10 @@ from fmhamil.errors import FmhamilError, NonFiniteError, OptionError, ShapeError
 from fmhamil.mesh import icosphere, load_mesh, total_area
 import scipy.linalg as sla
 
-from fmhamil.pointmap import _Sampled, _knn_method, fmap_to_p2p, icp_refine, knn, p2p_to_fmap, zoomout
+from fmhamil.data import permute_vertices
+from fmhamil.mesh import adjacency_matrix
+from fmhamil.pointmap import (SEED_TARGETS, _Sampled, _knn_method, fmap_to_p2p, icp_refine, knn, local_nn, p2p_to_fmap,
+                              zoomout)
 
 K = 50
 
@@ -382,3 +385,66 @@ def test_sampled_fit_factored_once_equals_a_solve_per_size(wolf):
     full = _Sampled(Bs, Bt, None, 0, K)                            # every source vertex: the plain inner products
     Tf = np.random.default_rng(16).integers(0, Bt.n, Bs.n)
     assert np.allclose(full.to_fmap(Tf, 30, 20), p2p_to_fmap(Tf, Bs, Bt, 30, 20), atol=1e-13)
+
+
+# ---------------------------------------------------------------- walks along the target's edges
+def test_local_nn_is_a_local_minimum():
+    "No graph neighbour of the result is nearer to its query, and the result is never farther than the start."
+    m = icosphere(3); rng = np.random.default_rng(0)
+    Y = np.c_[m.vertices, 0.4 * rng.normal(size=(m.n_vertices, 5))]     # bumpy: the walk has local minima to find
+    X = rng.normal(size=(600, 8)); start = rng.integers(0, m.n_vertices, 600)
+    g = local_nn(X, Y, start, m)
+    D = cdist(X, Y, "sqeuclidean"); A = adjacency_matrix(m)[g].tocsr()
+    own = np.repeat(np.arange(g.size), np.diff(A.indptr))
+    tol = 1e-5 * D.max()                                               # the walk compares float32 values
+    assert (D[own, A.indices] >= D[own, g[own]] - tol).all()
+    assert (D[np.arange(g.size), g] <= D[np.arange(g.size), start] + tol).all()
+    assert np.mean(g == knn(X, Y)) < 0.9                                # not every walk reaches the global minimum here ...
+    assert not np.array_equal(g, start)
+
+
+def test_local_nn_on_a_sphere_is_exact():
+    "... but where the distance has one minimum along the graph (points near a sphere), it does."
+    m = icosphere(4); rng = np.random.default_rng(1)
+    X = rng.normal(size=(3000, 3)); X *= rng.uniform(0.8, 1.2, (3000, 1)) / np.linalg.norm(X, axis=1)[:, None]
+    start = rng.integers(0, m.n_vertices, 3000)
+    assert np.array_equal(local_nn(X, m.vertices, start, m), knn(X, m.vertices))
+    assert np.array_equal(local_nn(X, m.vertices, start, adjacency_matrix(m)), knn(X, m.vertices))   # a sparse graph works too
+
+
+def test_local_nn_bad_inputs():
+    m = icosphere(2); X = np.zeros((4, 3)); start = np.zeros(4, int)
+    with pytest.raises(ShapeError, match="vertices"): local_nn(X, m.vertices[:-1], start, m)
+    with pytest.raises(ShapeError, match="shape"): local_nn(X, m.vertices, start, adjacency_matrix(icosphere(1)))
+    with pytest.raises(ShapeError, match="TriMesh or a scipy sparse"): local_nn(X, m.vertices, start, m.faces)
+    with pytest.raises(ShapeError, match="start"): local_nn(X, m.vertices, np.full(4, m.n_vertices), m)
+    with pytest.raises(ShapeError, match="columns"): local_nn(np.zeros((4, 2)), m.vertices, start, m)
+    with pytest.raises(NonFiniteError): local_nn(np.full((4, 3), np.nan), m.vertices, start, m)
+
+
+def test_zoomout_walks_reach_every_target(wolf, zoom):
+    "Sampled source points walking over every target vertex: closer to the exact algorithm than images restricted to target samples."
+    Bs, Bt, gt, tgt = wolf["Bs"], wolf["Bt"], wolf["gt"], wolf["tgt"]
+    _, pe, _ = zoom["exact"]
+    _, pw, info = zoomout(zoom["C20"], Bs, Bt, K, samples=1000, target_mesh=tgt)
+    _, ps, _ = zoomout(zoom["C20"], Bs, Bt, K, samples=1000)
+    # measured (seeds 0, 1, 2): walks 0.0094 / 0.0093 / 0.0088, target samples 0.0104 / 0.0139 / 0.0100, exact 0.0084
+    assert info["walks"] and info["n_source_samples"] == 1000 and info["n_target_samples"] == SEED_TARGETS
+    assert err(pw, gt, tgt) < 1.25 * err(pe, gt, tgt)
+    assert err(pw, gt, tgt) < err(ps, gt, tgt)
+    assert len(info["changed"]) == K - 20 - 1 and info["sizes"] == list(range(21, K + 1))
+
+
+def test_zoomout_walks_follow_a_renumbered_target(wolf, zoom):
+    Bs, Bt, tgt = wolf["Bs"], wolf["Bt"], wolf["tgt"]
+    perm = np.random.default_rng(5).permutation(Bt.n); inv = np.argsort(perm)
+    rng = np.random.default_rng(6)
+    si, ti = rng.choice(Bs.n, 800, replace=False), rng.choice(Bt.n, 300, replace=False)
+    Ca, pa, _ = zoomout(zoom["C20"], Bs, Bt, 40, samples=(si, ti), target_mesh=tgt)
+    Cb, pb, _ = zoomout(zoom["C20"], Bs, permuted(Bt, perm), 40, samples=(si, inv[ti]), target_mesh=permute_vertices(tgt, perm))
+    assert np.abs(Ca - Cb).max() < 1e-9 and np.array_equal(perm[pb], pa)
+
+
+def test_zoomout_walks_need_the_target_mesh(wolf, zoom):
+    with pytest.raises(ShapeError, match="target mesh"):
+        zoomout(zoom["C20"], wolf["Bs"], wolf["Bt"], 30, samples=1000, target_mesh=icosphere(2))
