@@ -72,14 +72,15 @@ class Basis:
         mu = f", mu={self.mu:g}, potential={self.potential_name!r}" if self.kind == "hamiltonian" else ""
         return f"Basis({self.kind}, n={self.n}, k={self.k}{mu})"
 
-# %% ../nbs/03_basis.ipynb #bc369d08
-import contextlib, os, sys, tempfile, threading, time
+# %% ../nbs/03_basis.ipynb #76d9258d
+import contextlib, ctypes, os, sys, tempfile, threading, time, weakref
 
 import scipy.linalg
 import scipy.sparse as sp
 import scipy.sparse.linalg as sla
 
 from .errors import ConvergenceError, OptionError
+from .parallel import spare_core
 
 _C_OUTPUT_LOCK, _c_output = threading.RLock(), threading.local()
 
@@ -112,15 +113,137 @@ def _quiet_c_output():
                 if kept: os.write(fd, kept)
                 tmp.close()
 
+# CHOLMOD called directly (ctypes) in the cholespy wheel's library: ctypes lets go of the GIL during a call, so the
+# columns of a block are solved in two threads (cholespy's own solve holds the GIL: no overlap at all, measured)
+class _CmSparse(ctypes.Structure):       # cholmod_sparse (CHOLMOD 3)
+    _fields_ = [("nrow", ctypes.c_size_t), ("ncol", ctypes.c_size_t), ("nzmax", ctypes.c_size_t),
+                ("p", ctypes.c_void_p), ("i", ctypes.c_void_p), ("nz", ctypes.c_void_p), ("x", ctypes.c_void_p),
+                ("z", ctypes.c_void_p), ("stype", ctypes.c_int), ("itype", ctypes.c_int), ("xtype", ctypes.c_int),
+                ("dtype", ctypes.c_int), ("sorted", ctypes.c_int), ("packed", ctypes.c_int)]
+
+class _CmDense(ctypes.Structure):        # cholmod_dense
+    _fields_ = [("nrow", ctypes.c_size_t), ("ncol", ctypes.c_size_t), ("nzmax", ctypes.c_size_t), ("d", ctypes.c_size_t),
+                ("x", ctypes.c_void_p), ("z", ctypes.c_void_p), ("xtype", ctypes.c_int), ("dtype", ctypes.c_int)]
+
+_CM_BYTES = 1 << 16                      # room for cholmod_common (about 2.5 kB in CHOLMOD 3)
+# byte offsets in cholmod_common, and the defaults cholmod_start writes there: checked before any use
+_CM_SUPERNODAL, _CM_FINAL_LL, _CM_PRINT = 48, 60, 144
+_CM_DEFAULTS = ((8, "d", 1.2), (40, "d", 40.0), (48, "i", 1), (60, "i", 0), (80, "d", 0.8), (104, "q", 4), (144, "i", 3))
+_cm_state = dict(lib=None, tried=False)
+_cm_local = threading.local()
+
+def _cholmod_lib():
+    "The CHOLMOD library inside the cholespy wheel, with the functions used here typed; None if absent or of another layout."
+    if _cm_state["tried"]: return _cm_state["lib"]
+    _cm_state["tried"] = True
+    try:
+        import cholespy._cholespy_core as core
+        lib = ctypes.CDLL(core.__file__)
+        P = ctypes.c_void_p
+        for name, res, args in (("cholmod_start", ctypes.c_int, [P]), ("cholmod_finish", ctypes.c_int, [P]),
+                                ("cholmod_analyze", P, [P, P]), ("cholmod_factorize", ctypes.c_int, [P, P, P]),
+                                ("cholmod_solve", P, [ctypes.c_int, P, P, P]), ("cholmod_free_dense", ctypes.c_int, [P, P]),
+                                ("cholmod_free_factor", ctypes.c_int, [P, P])):
+            f = getattr(lib, name); f.restype, f.argtypes = res, args
+        c = ctypes.create_string_buffer(_CM_BYTES); lib.cholmod_start(c)
+        fmt = dict(d=np.float64, i=np.int32, q=np.uint64)
+        ok = all(np.frombuffer(c.raw, fmt[t], 1, off)[0] == v for off, t, v in _CM_DEFAULTS)
+        lib.cholmod_finish(c)
+        _cm_state["lib"] = lib if ok else None
+    except (ImportError, OSError, AttributeError):
+        _cm_state["lib"] = None
+    return _cm_state["lib"]
+
+def _cm_common(lib):
+    "A cholmod_common for this thread: simplicial LLᵀ (no BLAS: the wheel's is the slow reference one), silent."
+    c = ctypes.create_string_buffer(_CM_BYTES); lib.cholmod_start(c)
+    ctypes.c_int.from_buffer(c, _CM_SUPERNODAL).value = 0       # CHOLMOD_SIMPLICIAL, as cholespy does
+    ctypes.c_int.from_buffer(c, _CM_FINAL_LL).value = 1
+    ctypes.c_int.from_buffer(c, _CM_PRINT).value = 0            # errors come back as our exceptions
+    return c
+
+class _CholmodFactor:
+    "A CHOLMOD Cholesky factor of a sparse SPD matrix; `solve(B, times)` applies M^{-times} to (n,) or (n, r) arrays, the columns split over two threads when a core is spare."
+    def __init__(self, lib, M:sp.csc_matrix):
+        self.lib, self.n = lib, M.shape[0]
+        self._common = _cm_common(lib)
+        p, i, x = (np.ascontiguousarray(M.indptr, np.int32), np.ascontiguousarray(M.indices, np.int32),
+                   np.ascontiguousarray(M.data, np.float64))
+        A = _CmSparse(self.n, self.n, x.size, p.ctypes.data, i.ctypes.data, None, x.ctypes.data, None,
+                      -1, 0, 1, 0, 1, 1)                        # lower triangle, int32 indices, real double, sorted, packed
+        L = lib.cholmod_analyze(ctypes.byref(A), self._common)
+        if not L: raise MemoryError(f"CHOLMOD could not order a {self.n}×{self.n} matrix (out of memory?).")
+        self._L = ctypes.c_void_p(L)
+        weakref.finalize(self, _CholmodFactor._free, lib, self._L, self._common)
+        lib.cholmod_factorize(ctypes.byref(A), self._L, self._common)
+        minor = ctypes.c_size_t.from_address(L + 8).value       # L->minor: the first column found not positive
+        if minor < self.n:
+            raise ConvergenceError(f"the shifted operator is not positive definite (its Cholesky factorisation fails at "
+                                   f"column {minor}); check the mesh with fmhamil.mesh.check_mesh and the potential for NaN/inf.")
+
+    @staticmethod
+    def _free(lib, L, common):
+        lib.cholmod_free_factor(ctypes.byref(L), common); lib.cholmod_finish(common)
+
+    def _solve_into(self, B:np.ndarray, out:np.ndarray, times:int) -> None:
+        "out (n, r) = M^{-times} B for an F-ordered B."
+        c = getattr(_cm_local, "common", None)
+        if c is None: c = _cm_local.common = _cm_common(self.lib)
+        for t in range(times):
+            r = B.shape[1]
+            D = _CmDense(self.n, r, self.n * r, self.n, B.ctypes.data, None, 1, 0)
+            X = self.lib.cholmod_solve(0, self._L, ctypes.byref(D), c)
+            if not X: raise MemoryError(f"CHOLMOD could not solve for {r} right-hand sides (out of memory?).")
+            Xd = _CmDense.from_address(X)
+            B = np.ctypeslib.as_array(ctypes.cast(Xd.x, ctypes.POINTER(ctypes.c_double)), shape=(r, self.n)).T
+            if t == times - 1: out[...] = B
+            else: B = B.copy(order="F")
+            Xp = ctypes.c_void_p(X); self.lib.cholmod_free_dense(ctypes.byref(Xp), c)
+
+    def solve(self, B, times:int=1) -> np.ndarray:
+        B = np.asarray(B, dtype=np.float64)
+        B2 = np.asfortranarray(B.reshape(self.n, -1))
+        out = np.empty(B2.shape, order="F")
+        r = B2.shape[1]
+        h = 4 * max(1, round(r / 8))                            # CHOLMOD solves columns in groups of 4: a split at a
+        if h < r and spare_core():                              # multiple of 4 gives bit for bit the unsplit result
+            fut = _solver_pool().submit(self._solve_into, B2[:, h:], out[:, h:], times)
+            self._solve_into(B2[:, :h], out[:, :h], times)
+            fut.result()
+        else:
+            self._solve_into(B2, out, times)
+        return out.reshape(B.shape) if B.ndim == 1 else out
+
+_pool_state = dict(pool=None)
+_POOL_LOCK = threading.Lock()
+
+def _solver_pool():
+    "One helper thread for the second half of a block's solves (made on first use)."
+    with _POOL_LOCK:
+        if _pool_state["pool"] is None:
+            from concurrent.futures import ThreadPoolExecutor
+            _pool_state["pool"] = ThreadPoolExecutor(1, thread_name_prefix="fmhamil-cholmod")
+        return _pool_state["pool"]
+
+def _split_limits(solve):
+    "One BLAS thread while `solve` splits its blocks over two threads (idle BLAS threads spin and slow the second half: measured 2.3–2.45 s against 2.4–2.75 s for 100 pairs on david); otherwise no change."
+    if isinstance(getattr(solve, "__self__", None), _CholmodFactor) and spare_core():
+        from threadpoolctl import threadpool_limits
+        return threadpool_limits(limits=1, user_api="blas")
+    return contextlib.nullcontext()
+
 def _spd_solver(M:sp.spmatrix):
-    "(solve, backend) applying M^{-1} to (n,) or (n, r) arrays for a sparse SPD M: CHOLMOD (via the cholespy wheel) when installed, else SuperLU."
+    "(solve, backend): `solve(B, times=1)` applies M^{-times} to (n,) or (n, r) arrays for a sparse SPD M: CHOLMOD (from the cholespy wheel) when installed, else SuperLU."
     M = sp.csc_matrix(M); M.sort_indices()
     n = M.shape[0]
+    lib = _cholmod_lib()
+    if lib is not None:
+        return _CholmodFactor(lib, M).solve, "cholmod"
     try:
         import cholespy
     except ImportError:
         cholespy = None
-    if cholespy is not None:
+    if cholespy is not None:      # cholespy's own interface (a CHOLMOD of another layout): one thread
         try:
             with _quiet_c_output():  # CHOLMOD prints its own warning before we raise ours
                 f = cholespy.CholeskySolverD(n, M.indptr.astype(np.int32), M.indices.astype(np.int32),
@@ -128,12 +251,17 @@ def _spd_solver(M:sp.spmatrix):
         except Exception as e:       # CHOLMOD reports a matrix that is not positive definite
             raise ConvergenceError(f"the shifted operator is not positive definite ({e}); "
                                    "check the mesh with fmhamil.mesh.check_mesh and the potential for NaN/inf.") from None
-        def solve(B):
-            B = np.ascontiguousarray(B, dtype=np.float64); X = np.empty_like(B); f.solve(B, X); return X
+        def solve(B, times:int=1):
+            for _ in range(times):
+                B = np.ascontiguousarray(B, dtype=np.float64); X = np.empty_like(B); f.solve(B, X); B = X
+            return B
         return solve, "cholmod"
     # SuperLU with a symmetric ordering and no pivoting: an LDL^T-like factor of an SPD matrix
     lu = sla.splu(M, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0, options=dict(SymmetricMode=True))
-    return lu.solve, "superlu"
+    def solve(B, times:int=1):
+        for _ in range(times): B = lu.solve(np.asarray(B, dtype=np.float64))
+        return B
+    return solve, "superlu"
 
 def _fix_signs(X:np.ndarray, a:np.ndarray) -> np.ndarray:
     "Flip columns so that Σ a x³ > 0 (or, when that vanishes, the largest-|x| entry is positive)."
@@ -322,7 +450,8 @@ def eigensolve(W:sp.spmatrix, a:np.ndarray, k:int, potential:np.ndarray|None=Non
             for lanczos_tol in (0.5 * tol, 5e-3 * tol):       # after _polish the residual in S is that of T (measured)
                 # Krylov space of T² (two solves per step): the wanted eigenvalues τ² are twice as far apart relative
                 # to the rest, so fewer vectors (david: 480 -> 352 for k = 100) and far less reorthogonalisation
-                tau2, Y, steps, ok = _block_lanczos(lambda B: solve(solve(B)), n, k, lanczos_tol, b, maxiter)
+                with _split_limits(solve):
+                    tau2, Y, steps, ok = _block_lanczos(lambda B: solve(B, 2), n, k, lanczos_tol, b, maxiter)
                 tau = np.sqrt(tau2)
                 if not ok and maxiter is None:   # the Krylov space grew to its memory cap: ARPACK restarts instead
                     theta, X, info = eigensolve(W, a, k, potential, mu, tol, None, "arpack")
@@ -331,7 +460,7 @@ def eigensolve(W:sp.spmatrix, a:np.ndarray, k:int, potential:np.ndarray|None=Non
                 if not ok:
                     raise ConvergenceError(f"block Lanczos did not converge in {steps} steps of {b} solves; raise maxiter, "
                                            "ask for fewer functions, or check the mesh with fmhamil.mesh.check_mesh.")
-                theta, Y = _polish(solve, S, tau, Y)
+                with _split_limits(solve): theta, Y = _polish(solve, S, tau, Y)
                 res = _residuals(S, Y, theta)
                 if res.max() <= tol: break
     order = np.argsort(theta)

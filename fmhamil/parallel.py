@@ -11,9 +11,9 @@ import threading
 from concurrent.futures import ThreadPoolExecutor
 
 # %% auto #0
-__all__ = ['n_threads', 'available_memory', 'serial', 'both']
+__all__ = ['n_threads', 'available_memory', 'serial', 'spare_core', 'both']
 
-# %% ../nbs/00b_parallel.ipynb #d81ff6c1
+# %% ../nbs/00b_parallel.ipynb #8a53f2ac
 _inside = threading.local()
 
 def n_threads() -> int:
@@ -43,6 +43,10 @@ def serial():
     _inside.active = True
     try: yield
     finally: _inside.active = before
+
+def spare_core() -> bool:
+    "True when this thread may put a second core to work on its own step (not inside `both` or `serial()`, and `n_threads()` is 2)."
+    return not getattr(_inside, "active", False) and n_threads() >= 2
 
 def both(f, x, y, memory:int=0):
     "(f(x), f(y)), in two threads (one BLAS thread each) when `n_threads()` allows and twice `memory` (bytes one call needs at its peak) is available; else serially."

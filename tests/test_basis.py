@@ -244,3 +244,31 @@ def test_cholmod_warnings_dropped_other_output_kept():
     assert "CHOLMOD" not in r.stdout + r.stderr
     assert all(f"other thread line {i}" in r.stdout for i in range(5))
     assert "ours: the shifted operator is not positive definite" in r.stdout and r.stdout.rstrip().endswith("after")
+
+
+def test_cholmod_split_solves_equal_one_thread_and_cholespy():
+    "The direct CHOLMOD solve gives the same columns whether a block is split over two threads or not, and matches cholespy's interface."
+    import scipy.sparse as sp
+    import fmhamil.basis as fb
+    from fmhamil.parallel import serial
+    if fb._cholmod_lib() is None: pytest.skip("CHOLMOD is not callable directly here (the cholespy fallback is in use)")
+    m = icosphere(4)
+    from fmhamil.operators import mass, stiffness
+    M = sp.csr_matrix(stiffness(m) + sp.diags(mass(m)))
+    B = np.random.default_rng(0).standard_normal((m.n_vertices, 7))
+    solve, backend = fb._spd_solver(M)
+    X = solve(B)
+    with serial(): Xs = solve(B)
+    assert backend == "cholmod" and np.array_equal(X, Xs)
+    assert np.abs(M @ X - B).max() < 1e-9 * np.abs(B).max()
+    assert np.allclose(solve(B, 2), solve(solve(B)), rtol=0, atol=1e-12 * np.abs(solve(solve(B))).max())
+    assert np.allclose(solve(B[:, 0]), X[:, 0], rtol=0, atol=1e-13 * np.abs(X).max())
+    state = dict(fb._cm_state)
+    try:
+        fb._cm_state.update(tried=True, lib=None)                 # as if the library had another layout: cholespy's API
+        solve2, backend2 = fb._spd_solver(M)
+        assert backend2 == "cholmod" and np.abs(solve2(B) - X).max() < 1e-10 * np.abs(X).max()
+        with pytest.raises(ConvergenceError, match="not positive definite"): fb._spd_solver(sp.diags([1.0, -1.0, 2.0]))
+    finally:
+        fb._cm_state.update(state)
+    with pytest.raises(ConvergenceError, match="not positive definite"): fb._spd_solver(sp.diags([1.0, -1.0, 2.0]))
