@@ -137,14 +137,14 @@ class Correspondence:
         return (f"Correspondence(n_source={len(self.p2p)}, C {tuple(self.C.shape)}, basis={self.params.get('basis')!r}, "
                 f"refine={self.params.get('refine')!r}; {t})")
 
-# %% ../nbs/05b_match.ipynb #1f0fde96
+# %% ../nbs/05b_match.ipynb #6c24a59a
 PROTOCOLS = {
     "paper": dict(basis="lbo", k=100, mu=5000.0, potential="gaussian", normalize="minmax", descriptors="hks+wks",
                   n_descr=100, n_keep=None, alpha=1e-1, w_dcomm=0.0, w_orient=0.0, solver="gd", refine="icp",
-                  k_final=100, step=1, orientation="none", samples=None, maxiter=5000),
+                  k_final=100, k_start=100, step=1, orientation="none", samples=None, maxiter=5000),
     "default": dict(basis="lbo", k=50, mu=5000.0, potential="gaussian", normalize="minmax", descriptors="hks+wks",
                     n_descr=100, n_keep=40, alpha=1e-1, w_dcomm=1e-1, w_orient=1e-1, solver="lbfgs", refine="zoomout",
-                    k_final=150, step=2, orientation="auto", samples=2000, maxiter=5000),
+                    k_final=150, k_start=30, step=2, orientation="auto", samples=2000, maxiter=5000),
 }
 BASES = ("lbo", "hamiltonian", "cmm")
 REFINEMENTS = ("zoomout", "icp", "none")
@@ -163,7 +163,7 @@ def _options(protocol:str, overrides:dict) -> dict:
         if p[key] not in allowed: raise OptionError(f"unknown {key} {p[key]!r}; use one of {allowed}.")
     if isinstance(p["descriptors"], str) and p["descriptors"] not in DESCRIPTOR_KINDS:
         raise OptionError(f"unknown descriptors {p['descriptors']!r}; use one of {DESCRIPTOR_KINDS} or pass (F_source, F_target) arrays.")
-    for key in ("k", "k_final", "n_descr", "step"):
+    for key in ("k", "k_final", "k_start", "n_descr", "step"):
         v = p[key]
         if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1:
             raise OptionError(f"{key} must be a positive integer, got {v!r}.")
@@ -212,7 +212,7 @@ def _descriptor_pair(p:dict, Ds:Basis, Dt:Basis, source:TriMesh, target:TriMesh)
         raise ShapeError(f"source descriptors have {F_s.shape[1]} columns and target descriptors {F_t.shape[1]}; compute the same ones on both.")
     return F_s, F_t
 
-# %% ../nbs/05b_match.ipynb #efa01c90
+# %% ../nbs/05b_match.ipynb #a24697ff
 def _solve(problem:FMapProblem, p:dict):
     w = (p["alpha"], p["w_dcomm"], p["w_orient"])
     with warnings.catch_warnings(record=True) as caught:
@@ -227,7 +227,8 @@ def _solve(problem:FMapProblem, p:dict):
 def _refine(C0:np.ndarray, Bs:Basis, Bt:Basis, p:dict, target:TriMesh):
     "(C, p2p, refine time, conversion time)."
     if p["refine"] == "zoomout":   # sampled steps reach every target vertex along its edges
-        C, T, info = zoomout(C0, Bs, Bt, p["k_final"], step=p["step"], samples=p["samples"], target_mesh=target)
+        ks = min(p["k_start"], *C0.shape)                         # from the fitted map's leading block (see PROTOCOLS)
+        C, T, info = zoomout(C0[:ks, :ks], Bs, Bt, p["k_final"], step=p["step"], samples=p["samples"], target_mesh=target)
         return C, T, info["time_iterations"], info["time_final"]
     k = C0.shape[0]
     if p["refine"] == "icp":
@@ -237,11 +238,12 @@ def _refine(C0:np.ndarray, Bs:Basis, Bt:Basis, p:dict, target:TriMesh):
     T = fmap_to_p2p(C0, Bs.truncate(k), Bt.truncate(k))
     return C0, T, 0.0, time.perf_counter() - t0
 
-# %% ../nbs/05b_match.ipynb #cc078b95
+# %% ../nbs/05b_match.ipynb #ed16b7fd
 def match(source:TriMesh, target:TriMesh, protocol:str="default", *, basis:str|None=None, k:int|None=None,
           mu:float|None=None, potential=None, normalize:str|None=None, descriptors=None, n_descr:int|None=None,
           n_keep:int|None=None, alpha:float|None=None, w_dcomm:float|None=None, w_orient:float|None=None,
-          solver:str|None=None, refine:str|None=None, k_final:int|None=None, step:int|None=None, orientation:str|None=None,
+          solver:str|None=None, refine:str|None=None, k_final:int|None=None, k_start:int|None=None, step:int|None=None,
+          orientation:str|None=None,
           samples=None, maxiter:int|None=None, basis_source:Basis|None=None, basis_target:Basis|None=None,
           cache=None) -> Correspondence:
     "Correspondence source → target with the `protocol` preset ('default' or 'paper'); any keyword overrides the preset (see PROTOCOLS)."
@@ -250,7 +252,7 @@ def match(source:TriMesh, target:TriMesh, protocol:str="default", *, basis:str|N
             raise ShapeError(f"{nm} must be a fmhamil TriMesh, got {type(m).__name__}; load one with fmhamil.mesh.load_mesh(path).")
     p = _options(protocol, dict(basis=basis, k=k, mu=mu, potential=potential, normalize=normalize, descriptors=descriptors,
                                 n_descr=n_descr, n_keep=n_keep, alpha=alpha, w_dcomm=w_dcomm, w_orient=w_orient,
-                                solver=solver, refine=refine, k_final=k_final, step=step, orientation=orientation,
+                                solver=solver, refine=refine, k_final=k_final, k_start=k_start, step=step, orientation=orientation,
                                 samples=samples, maxiter=maxiter))
     k_fit = p["k"]
     k_need = max(k_fit, p["k_final"]) if p["refine"] == "zoomout" else k_fit

@@ -89,7 +89,8 @@ def test_bad_inputs():
     for kw, msg in ((dict(basis="fourier"), "unknown basis"), (dict(refine="magic"), "unknown refine"),
                     (dict(orientation="maybe"), "unknown orientation"), (dict(solver="adam"), "unknown solver"),
                     (dict(descriptors="sift"), "unknown descriptors"), (dict(k=0), "positive integer"),
-                    (dict(k=60, k_final=50), "ZoomOut only grows"), (dict(w_orient=0.0), "w_orient > 0")):
+                    (dict(k=60, k_final=50), "ZoomOut only grows"), (dict(w_orient=0.0), "w_orient > 0"),
+                    (dict(k_start=0), "positive integer"), (dict(step=0), "positive integer")):
         with pytest.raises(OptionError, match=msg):
             match(S, S, **kw)
     with pytest.raises(OptionError, match="protocol"):
@@ -164,3 +165,17 @@ def test_side_by_side_equals_serial(pair, monkeypatch):
         side = match(pair.source, pair.target, cache=False)
     assert np.array_equal(serial.p2p, side.p2p) and np.array_equal(serial.C, side.C)
     assert np.array_equal(serial.basis_target.vectors, side.basis_target.vectors)
+
+
+def test_zoomout_starts_from_the_leading_block(pair, default_result):
+    "k_start picks the leading block of the fitted map that ZoomOut grows; any k_start >= k means the whole map."
+    from fmhamil.match import PROTOCOLS
+    from fmhamil.pointmap import zoomout
+    p = PROTOCOLS["default"]
+    Bs, Bt, C0 = default_result.basis_source, default_result.basis_target, default_result.C_init
+    assert C0.shape == (p["k"], p["k"]) and p["k_start"] < p["k"]
+    ks = p["k_start"]
+    C, T, _ = zoomout(C0[:ks, :ks], Bs, Bt, p["k_final"], step=p["step"], samples=p["samples"], target_mesh=pair.target)
+    assert np.array_equal(T, default_result.p2p) and np.allclose(C, default_result.C)
+    whole = [match(pair.source, pair.target, k_start=v, basis_source=Bs, basis_target=Bt).p2p for v in (p["k"], 999)]
+    assert np.array_equal(*whole)
