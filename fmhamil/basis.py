@@ -72,7 +72,7 @@ class Basis:
         mu = f", mu={self.mu:g}, potential={self.potential_name!r}" if self.kind == "hamiltonian" else ""
         return f"Basis({self.kind}, n={self.n}, k={self.k}{mu})"
 
-# %% ../nbs/03_basis.ipynb #76d9258d
+# %% ../nbs/03_basis.ipynb #83a1705c
 import contextlib, ctypes, os, sys, tempfile, threading, time, weakref
 
 import scipy.linalg
@@ -130,7 +130,6 @@ _CM_BYTES = 1 << 16                      # room for cholmod_common (about 2.5 kB
 _CM_SUPERNODAL, _CM_FINAL_LL, _CM_PRINT = 48, 60, 144
 _CM_DEFAULTS = ((8, "d", 1.2), (40, "d", 40.0), (48, "i", 1), (60, "i", 0), (80, "d", 0.8), (104, "q", 4), (144, "i", 3))
 _cm_state = dict(lib=None, tried=False)
-_cm_local = threading.local()
 
 def _cholmod_lib():
     "The CHOLMOD library inside the cholespy wheel, with the functions used here typed; None if absent or of another layout."
@@ -155,7 +154,7 @@ def _cholmod_lib():
     return _cm_state["lib"]
 
 def _cm_common(lib):
-    "A cholmod_common for this thread: simplicial LLᵀ (no BLAS: the wheel's is the slow reference one), silent."
+    "A fresh cholmod_common (free it with cholmod_finish): simplicial LLᵀ as cholespy makes it (no BLAS: the wheel's is the slow reference one), silent."
     c = ctypes.create_string_buffer(_CM_BYTES); lib.cholmod_start(c)
     ctypes.c_int.from_buffer(c, _CM_SUPERNODAL).value = 0       # CHOLMOD_SIMPLICIAL, as cholespy does
     ctypes.c_int.from_buffer(c, _CM_FINAL_LL).value = 1
@@ -187,18 +186,20 @@ class _CholmodFactor:
 
     def _solve_into(self, B:np.ndarray, out:np.ndarray, times:int) -> None:
         "out (n, r) = M^{-times} B for an F-ordered B."
-        c = getattr(_cm_local, "common", None)
-        if c is None: c = _cm_local.common = _cm_common(self.lib)
-        for t in range(times):
-            r = B.shape[1]
-            D = _CmDense(self.n, r, self.n * r, self.n, B.ctypes.data, None, 1, 0)
-            X = self.lib.cholmod_solve(0, self._L, ctypes.byref(D), c)
-            if not X: raise MemoryError(f"CHOLMOD could not solve for {r} right-hand sides (out of memory?).")
-            Xd = _CmDense.from_address(X)
-            B = np.ctypeslib.as_array(ctypes.cast(Xd.x, ctypes.POINTER(ctypes.c_double)), shape=(r, self.n)).T
-            if t == times - 1: out[...] = B
-            else: B = B.copy(order="F")
-            Xp = ctypes.c_void_p(X); self.lib.cholmod_free_dense(ctypes.byref(Xp), c)
+        c = _cm_common(self.lib)                                 # one per call: threads never share one
+        try:
+            for t in range(times):
+                r = B.shape[1]
+                D = _CmDense(self.n, r, self.n * r, self.n, B.ctypes.data, None, 1, 0)
+                X = self.lib.cholmod_solve(0, self._L, ctypes.byref(D), c)
+                if not X: raise MemoryError(f"CHOLMOD could not solve for {r} right-hand sides (out of memory?).")
+                Xd = _CmDense.from_address(X)
+                B = np.ctypeslib.as_array(ctypes.cast(Xd.x, ctypes.POINTER(ctypes.c_double)), shape=(r, self.n)).T
+                if t == times - 1: out[...] = B
+                else: B = B.copy(order="F")
+                Xp = ctypes.c_void_p(X); self.lib.cholmod_free_dense(ctypes.byref(Xp), c)
+        finally:
+            self.lib.cholmod_finish(c)
 
     def solve(self, B, times:int=1) -> np.ndarray:
         B = np.asarray(B, dtype=np.float64)
