@@ -20,7 +20,7 @@ __all__ = ['KNN_METHODS', 'TREE_MAX_DIM', 'CLUSTER_MAX_DIM', 'CLUSTER_MIN_PAIRS'
            'SPACES', 'FINAL_STEPS', 'SEED_TARGETS', 'knn', 'p2p_to_fmap', 'fmap_to_p2p', 'icp_refine', 'local_nn',
            'zoomout']
 
-# %% ../nbs/05a_pointmap.ipynb #66ac54c8
+# %% ../nbs/05a_pointmap.ipynb #ffd0b3ea
 KNN_METHODS = ("auto", "tree", "blas", "cluster")
 TREE_MAX_DIM = 8              # kd-trees beat brute force up to about this dimension, on any data
 CLUSTER_MAX_DIM = 100         # up to this dimension the pruned search wins from CLUSTER_MIN_PAIRS pairs ...
@@ -44,6 +44,7 @@ def _points(X, name:str) -> np.ndarray:
     return np.ascontiguousarray(A)
 
 def _rowsq(X:np.ndarray) -> np.ndarray: return np.einsum("ij,ij->i", X, X)
+def _rowdot(X:np.ndarray, Y:np.ndarray) -> np.ndarray: return np.einsum("ij,ij->i", X, Y)
 
 def _pow2_below(x:float) -> float:
     "The power of two 2^-e with x·2^-e <= 1 (1 for x = 0): scaling by it is exact."
@@ -283,7 +284,7 @@ def fmap_to_p2p(C, Bs, Bt, space:str="source", method:str="auto", vertices=None)
     if v is not None and v.size == 0: return np.zeros(0, np.int64)
     return _embedded_nn(C, Vs if v is None else Vs[v], Vt, space, method)
 
-# %% ../nbs/05a_pointmap.ipynb #33641206
+# %% ../nbs/05a_pointmap.ipynb #2bc8874c
 def _sample_indices(n:int, s, rng, name:str) -> np.ndarray|None:
     "Sorted vertex indices for a `samples` entry (None: all vertices)."
     if s is None: return None
@@ -354,19 +355,18 @@ class _Sampled:
                 need = j[~have[j]]
                 if need.size:
                     need = np.unique(need); R = self._V32[need, :k_t] @ M
-                    Y[need, :k_s] = R; y2[need] = np.einsum("ij,ij->i", R, R); have[need] = True
+                    Y[need, :k_s] = R; y2[need] = _rowsq(R); have[need] = True
                 return Y[j, :k_s], y2[j]
         else:                                      # rows Φ_s[i]·Cᵀ against the fixed Φ_t
             Q = self._X32[:, :k_s] @ C.T.astype(np.float32)
-            Y = self._V32[:, :k_t]; y2 = np.einsum("ij,ij->i", Y, Y)
+            Y = self._V32[:, :k_t]; y2 = _rowsq(Y)
             rows = lambda j: (Y[j], y2[j])
         g = start.copy()
         if self.tgt is not None:                   # a second start: the nearest sampled target (jumps across the shape)
             Yt, yt = rows(self.tgt)
             c = self.tgt[(yt[None, :] - 2 * (Q @ Yt.T)).argmin(1)]
             (Yg, yg), (Yc, yc) = rows(g), rows(c)
-            dot = lambda A, B: np.einsum("ij,ij->i", A, B)
-            g = np.where(yc - 2 * dot(Q, Yc) < yg - 2 * dot(Q, Yg), c, g)
+            g = np.where(yc - 2 * _rowdot(Q, Yc) < yg - 2 * _rowdot(Q, Yg), c, g)
         return _walk(Q, rows, g, *graph)
 
 # %% ../nbs/05a_pointmap.ipynb #5e6af3d3
@@ -400,7 +400,7 @@ def icp_refine(C, Bs, Bt, n_iter:int=10, tol:float=1e-3, samples=None, seed:int=
                 n_target_samples=S.n_target, time_iterations=t1 - t0, time_final=t2 - t1, time_total=t2 - t0)
     return C, p2p, info
 
-# %% ../nbs/05a_pointmap.ipynb #9948f340
+# %% ../nbs/05a_pointmap.ipynb #f7605d74
 _WALK_BLOCK = 4096   # queries walked at once (their candidates' rows are gathered together)
 
 def _graph_csr(graph, n:int) -> tuple[np.ndarray, np.ndarray]:
@@ -423,10 +423,9 @@ def _graph_csr(graph, n:int) -> tuple[np.ndarray, np.ndarray]:
 
 def _walk(Q:np.ndarray, rows, g:np.ndarray, indptr:np.ndarray, indices:np.ndarray) -> np.ndarray:
     "Greedy descent of each query row of Q (m, d) float32 from g (m,): `rows(j)` gives (Y[j], ‖Y[j]‖²) float32. Returns g, changed in place."
-    dot = lambda A, B: np.einsum("ij,ij->i", A, B)
     for a in range(0, g.size, _WALK_BLOCK):
         act = np.arange(a, min(a + _WALK_BLOCK, g.size))
-        Yg, yg = rows(g[act]); cur = yg - 2 * dot(Q[act], Yg)           # ‖y‖² − 2q·y: ‖q − y‖² less a constant
+        Yg, yg = rows(g[act]); cur = yg - 2 * _rowdot(Q[act], Yg)           # ‖y‖² − 2q·y: ‖q − y‖² less a constant
         while act.size:
             s = indptr[g[act]]; ln = indptr[g[act] + 1] - s
             act, cur, s, ln = act[ln > 0], cur[ln > 0], s[ln > 0], ln[ln > 0]   # an isolated vertex cannot move
@@ -435,7 +434,7 @@ def _walk(Q:np.ndarray, rows, g:np.ndarray, indptr:np.ndarray, indices:np.ndarra
             own = np.repeat(np.arange(act.size), ln)                    # candidate -> its query
             cand = indices[np.arange(ln.sum()) + np.repeat(s - off, ln)]
             Yc, yc = rows(cand)
-            val = yc - 2 * dot(Q[act[own]], Yc)
+            val = yc - 2 * _rowdot(Q[act[own]], Yc)
             best = np.minimum.reduceat(val, off)
             hit = np.flatnonzero(val == best[own])                      # the first neighbour reaching the minimum
             first = hit[np.r_[True, own[hit][1:] != own[hit][:-1]]]
@@ -451,7 +450,7 @@ def local_nn(X, Y, start, graph) -> np.ndarray:
         raise ShapeError(f"X has {X.shape[1]} columns but Y has {Y.shape[1]}: both must be points in the same space.")
     g = as_p2p(start, X.shape[0], Y.shape[0], "start", source="query rows", target="reference rows")   # a copy
     indptr, indices = _graph_csr(graph, Y.shape[0])
-    Y32 = Y.astype(np.float32); y2 = np.einsum("ij,ij->i", Y32, Y32)
+    Y32 = Y.astype(np.float32); y2 = _rowsq(Y32)
     return _walk(X.astype(np.float32), lambda j: (Y32[j], y2[j]), g, indptr, indices)
 
 # %% ../nbs/05a_pointmap.ipynb #d946a09c
