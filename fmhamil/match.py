@@ -238,7 +238,7 @@ def _refine(C0:np.ndarray, Bs:Basis, Bt:Basis, p:dict, target:TriMesh):
     T = fmap_to_p2p(C0, Bs.truncate(k), Bt.truncate(k))
     return C0, T, 0.0, time.perf_counter() - t0
 
-# %% ../nbs/05b_match.ipynb #ed16b7fd
+# %% ../nbs/05b_match.ipynb #b8a5e98c
 def match(source:TriMesh, target:TriMesh, protocol:str="default", *, basis:str|None=None, k:int|None=None,
           mu:float|None=None, potential=None, normalize:str|None=None, descriptors=None, n_descr:int|None=None,
           n_keep:int|None=None, alpha:float|None=None, w_dcomm:float|None=None, w_orient:float|None=None,
@@ -269,7 +269,7 @@ def match(source:TriMesh, target:TriMesh, protocol:str="default", *, basis:str|N
         for m, nm in ((source, "source"), (target, "target")):
             if k_need >= m.n_vertices - 1:
                 raise ShapeError(f"{k_need} basis functions requested but the {nm} has only {m.n_vertices} vertices; lower k / k_final.")
-        # the two shapes side by side: an eigen-solve leaves the second core mostly idle (fmhamil.parallel)
+        # the two shapes side by side, one core each (better than one solve after the other on two: fmhamil.parallel)
         Bs, Bt = both(lambda m: compute_basis(m, p["basis"], k_need, p["mu"], p["potential"], p["normalize"], cache),
                       source, target, memory=peak)
     need_lbo = isinstance(p["descriptors"], str) and Bs.kind != "lbo"

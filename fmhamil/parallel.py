@@ -13,7 +13,7 @@ from concurrent.futures import ThreadPoolExecutor
 # %% auto #0
 __all__ = ['n_threads', 'available_memory', 'serial', 'spare_core', 'both']
 
-# %% ../nbs/00b_parallel.ipynb #8a53f2ac
+# %% ../nbs/00b_parallel.ipynb #d920f91c
 _inside = threading.local()
 
 def n_threads() -> int:
@@ -50,8 +50,7 @@ def spare_core() -> bool:
 
 def both(f, x, y, memory:int=0):
     "(f(x), f(y)), in two threads (one BLAS thread each) when `n_threads()` allows and twice `memory` (bytes one call needs at its peak) is available; else serially."
-    if getattr(_inside, "active", False) or n_threads() < 2:
-        return f(x), f(y)
+    if not spare_core(): return f(x), f(y)
     avail = available_memory() if memory else None
     if avail is not None and avail < 2 * memory:    # two peaks at once could swap or fail: one after the other
         return f(x), f(y)
