@@ -9,7 +9,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .errors import ShapeError, as_vertex_array
+from .errors import ShapeError
+from .validate import as_vertex_array
 
 # %% auto #0
 __all__ = ['EIGEN_METHODS', 'LANCZOS_BLOCK', 'DENSE_MAX_N', 'GUARD_TOL', 'POTENTIALS', 'NORMALIZATIONS', 'Basis', 'lanczos_size',

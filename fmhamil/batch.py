@@ -24,75 +24,13 @@ from .errors import DataNotFoundError, FmhamilError, OptionError, ShapeError
 from .parallel import serial
 
 # %% auto #0
-__all__ = ['MESH_SUFFIXES', 'KEY_COLUMNS', 'METRICS', 'TIME_COLUMNS', 'COLUMNS', 'FINISHED', 'mesh_class', 'PairSpec',
-           'intra_class_pairs', 'read_pair_list', 'as_pairs', 'Setting', 'settings_grid', 'row_key', 'read_results',
-           'ResultsFile', 'Shape', 'Timed', 'load_shape', 'shape_basis', 'shape_descriptors', 'shape_geodesics',
-           'pair_ground_truth', 'run_pair', 'run_pair_naive', 'Ref', 'Plan', 'plan_sweep', 'SweepResult', 'aggregate',
-           'sweep', 'plot_accuracy_vs_mu']
+__all__ = ['KEY_COLUMNS', 'METRICS', 'TIME_COLUMNS', 'CURVE_THRESHOLDS', 'COLUMNS', 'FINISHED', 'Setting', 'settings_grid',
+           'row_key', 'read_results', 'ResultsFile', 'Shape', 'Timed', 'load_shape', 'shape_basis', 'shape_descriptors',
+           'shape_geodesics', 'pair_ground_truth', 'run_pair', 'run_pair_naive', 'Ref', 'Plan', 'plan_sweep',
+           'SweepResult', 'aggregate', 'sweep', 'plot_accuracy_vs_mu']
 
 # %% ../nbs/08_batch.ipynb #b853e5b9
-MESH_SUFFIXES = (".off", ".obj", ".ply", ".stl", ".mat")
-
-def mesh_class(path) -> str:
-    "The class of a mesh file by its name: FAUST `tr_reg_XXX` → `tr_reg_subjectS` (S = XXX // 10); otherwise (TOSCA) the name without trailing digits."
-    stem = Path(path).stem
-    m = re.fullmatch(r"tr_reg_(\d+)", stem)
-    if m: return f"tr_reg_subject{int(m.group(1)) // 10}"
-    base = re.sub(r"[\d]+$", "", stem).rstrip("_-. ")
-    return base or stem
-
-@dataclass(frozen=True)
-class PairSpec:
-    "One pair of mesh files, source → target, and its ground truth: 'identity' (equal vertex counts only) or a map file."
-    source: str
-    target: str
-    gt: str = "identity"
-
-    @property
-    def name(self) -> str: return f"{Path(self.source).stem}->{Path(self.target).stem}"
-
-def intra_class_pairs(data_dir=None) -> list[PairSpec]:
-    "All ordered pairs (a, b), a ≠ b, of mesh files of the same `mesh_class` in the same sub-folder of `data_dir` (default: the reference data folder)."
-    from fmhamil.mesh import find_data_dir
-    d = find_data_dir(data_dir, required=True)
-    files = sorted(p.resolve() for p in Path(d).rglob("*") if p.is_file() and p.suffix.lower() in MESH_SUFFIXES)
-    groups: dict = {}
-    for p in files: groups.setdefault((p.parent, mesh_class(p)), []).append(p)
-    pairs = [PairSpec(str(a), str(b)) for (_, _), ms in sorted(groups.items()) for a in ms for b in ms if a != b]
-    if not pairs:
-        raise DataNotFoundError(f"no two meshes of one class in {str(d)!r} ({len(files)} mesh files); "
-                                "intra-class pairs need names like wolf0, wolf2 or tr_reg_000, tr_reg_007.")
-    return pairs
-
-def read_pair_list(path, data_dir=None) -> list[PairSpec]:
-    "Pairs from a text file: one `SOURCE TARGET [GT]` per line (`#` comments); relative paths against `data_dir`, else the file's folder."
-    path = Path(path)
-    if not path.is_file(): raise DataNotFoundError(f"pair-list file {str(path)!r} not found; pass 'intra-class' or a file of 'source target [gt]' lines.")
-    base = Path(data_dir) if data_dir is not None else path.parent
-    where = lambda p: str(Path(p) if Path(p).is_absolute() else (base / p).resolve())
-    pairs = []
-    for i, line in enumerate(path.read_text(encoding="utf-8", errors="replace").splitlines(), 1):
-        try: fields = shlex.split(line, comments=True)
-        except ValueError as e: raise OptionError(f"{path}:{i}: cannot parse {line!r} ({e}).") from None
-        if not fields: continue
-        if len(fields) not in (2, 3):
-            raise OptionError(f"{path}:{i}: expected 'SOURCE TARGET [GT]', got {len(fields)} fields: {line!r}.")
-        gt = "identity" if len(fields) == 2 or fields[2].lower() == "identity" else where(fields[2])
-        pairs.append(PairSpec(where(fields[0]), where(fields[1]), gt))
-    if not pairs: raise OptionError(f"pair-list file {str(path)!r} holds no pair; write one 'source target [gt]' per line.")
-    return pairs
-
-def as_pairs(pairs, data_dir=None) -> list[PairSpec]:
-    "`pairs` as a list of PairSpec: 'intra-class', a pair-list file, or a list of PairSpec / (source, target[, gt]) tuples."
-    if isinstance(pairs, (str, Path)):
-        return intra_class_pairs(data_dir) if str(pairs) == "intra-class" else read_pair_list(pairs, data_dir)
-    out = []
-    for p in pairs:
-        if isinstance(p, PairSpec): out.append(p); continue
-        try: out.append(PairSpec(*[str(Path(x).resolve()) if i < 2 or str(x) != "identity" else "identity" for i, x in enumerate(p)]))
-        except TypeError: raise OptionError(f"a pair must be a PairSpec or (source, target[, gt]), got {p!r}.") from None
-    if not out: raise OptionError("the pair list is empty.")
-    return out
+from .datasets import PairSpec, as_pairs
 
 # %% ../nbs/08_batch.ipynb #3abd2151
 from .basis import POTENTIALS
@@ -155,7 +93,9 @@ KEY_COLUMNS = ("source", "target", "gt", "basis", "mu", "potential", "protocol",
 METRICS = ("mean", "median", "at_0.05", "at_0.1", "at_0.25")
 TIME_COLUMNS = ("time_load", "time_basis", "time_descriptors", "time_geodesics", "time_fit", "time_orientation",
                 "time_refine", "time_conversion", "time_evaluation", "time_pair")
-COLUMNS = ("pair", *KEY_COLUMNS, "status", "error", "n_source", "n_target", *METRICS, *TIME_COLUMNS, "worker")
+CURVE_THRESHOLDS = np.round(np.linspace(0, 0.25, 26), 2)       # the accuracy curve kept per row (fractions, JSON list)
+COLUMNS = ("pair", *KEY_COLUMNS, "status", "error", "n_source", "n_target", "gt_used", "n_rows", *METRICS, "curve",
+           *TIME_COLUMNS, "worker")
 FINISHED = ("ok", "failed")
 _FLOAT_COLUMNS = ("mu", *METRICS, *TIME_COLUMNS)
 
@@ -177,8 +117,9 @@ def row_key(row:dict) -> tuple:
 def _typed(rec:dict) -> dict:
     out = dict(rec)
     for c in _FLOAT_COLUMNS: out[c] = float(rec[c]) if rec[c] != "" else None
-    for c in ("n_source", "n_target"): out[c] = int(rec[c]) if rec[c] != "" else None
-    out["error"] = rec["error"] or None
+    for c in ("n_source", "n_target", "n_rows"): out[c] = int(rec[c]) if rec[c] != "" else None
+    out["error"], out["gt_used"] = rec["error"] or None, rec["gt_used"] or None
+    out["curve"] = json.loads(rec["curve"]) if rec["curve"] else None
     return out
 
 def _parse(text:str, path) -> tuple[list[dict], bool]:
@@ -235,16 +176,19 @@ class ResultsFile:
         if row.get("status") in FINISHED: self.finished[row_key(row)] = {c: _cell(row.get(c)) for c in COLUMNS}
 
 # %% ../nbs/08_batch.ipynb #9de27948
-from .mesh import TriMesh
+from .mesh import PreparedMesh, TriMesh, load_mesh, prepare_mesh
 
 @dataclass
 class Shape:
-    "A loaded mesh: `mesh` (repaired if needed), `old_to_new` (the repair's vertex map, None if none), `n_file` (vertices as read), `seconds`."
+    "A loaded mesh: `prepared` (the file's mesh and what the pipeline computes on, `fmhamil.mesh.prepare_mesh`), `seconds`."
     path: str
-    mesh: TriMesh
-    old_to_new: np.ndarray|None
-    n_file: int
+    prepared: PreparedMesh
     seconds: float
+
+    @property
+    def mesh(self) -> TriMesh: return self.prepared.mesh
+    @property
+    def n_file(self) -> int: return self.prepared.given.n_vertices
 
 @dataclass
 class Timed:
@@ -258,13 +202,11 @@ def _tagged(e:FmhamilError, where:str) -> FmhamilError:
     except Exception: return e
 
 def load_shape(path:str) -> Shape:
-    "Task: read a mesh file and repair it if it has defects (as `load_pair` does)."
-    from fmhamil.data import _load_repaired
+    "Task: read a mesh file as written and prepare it (`prepare_mesh`), as `match` does."
     t0 = time.perf_counter()
-    try: mesh, old_to_new = _load_repaired(Path(path))
+    try: prepared = prepare_mesh(load_mesh(path))
     except FmhamilError as e: raise _tagged(e, f"loading {Path(path).name}") from None
-    n_file = mesh.n_vertices if old_to_new is None else old_to_new.size
-    return Shape(str(path), mesh, old_to_new, n_file, time.perf_counter() - t0)
+    return Shape(str(path), prepared, time.perf_counter() - t0)
 
 def shape_basis(shape:Shape, kind:str, k:int, mu:float|None, potential, normalize:str, cache=False) -> Timed:
     "Task: the basis `kind` of `k` functions on one shape (`compute_basis` of the match chapter)."
@@ -296,22 +238,18 @@ def _use_geodesics(mesh:TriMesh, idx, depth:int=4) -> None:
     ev._cached(ev._GRAPHS, (mesh.key, int(depth)), lambda: idx.G, 4)
 
 # %% ../nbs/08_batch.ipynb #7d5c2916
-def pair_ground_truth(spec:PairSpec, src:Shape, tgt:Shape) -> np.ndarray:
-    "The ground truth source → target of a pair, for the shapes as loaded (identity only for equal vertex counts; carried through repairs)."
-    from fmhamil.data import _carry_gt, _read_gt, as_p2p
-    if spec.gt == "identity":
-        if src.n_file != tgt.n_file:
-            raise ShapeError(f"gt 'identity' needs equal vertex counts, but {Path(src.path).name} has {src.n_file} and "
-                             f"{Path(tgt.path).name} has {tgt.n_file}; give a ground-truth file in the pair list's third column.")
-        gt = np.arange(src.n_file)
-    else: gt = _read_gt(Path(spec.gt))
-    return _carry_gt(as_p2p(gt, src.n_file, tgt.n_file, "gt"), src.old_to_new, tgt.old_to_new, src.mesh.n_vertices)
+def pair_ground_truth(spec:PairSpec, src:Shape, tgt:Shape):
+    "The ground truth (a GroundTruth, in the files' numbering) of a pair, as its spec finds it for the meshes as read."
+    g = spec.ground_truth(src.prepared.given, tgt.prepared.given)
+    if g is None:
+        raise ShapeError(f"{spec.name}: the pair has no ground truth (gt 'none'); give one in the pair list, or leave the pair out.")
+    return g
 
 def _options_json(options:dict) -> str:
     return json.dumps({k: options[k] for k in sorted(options)}, separators=(",", ":"), default=str)
 
 def _base_row(spec:PairSpec, setting:Setting, protocol:str, options:dict) -> dict:
-    return dict(pair=spec.name, source=spec.source, target=spec.target, gt=spec.gt, basis=setting.basis, mu=setting.mu,
+    return dict(pair=spec.name, source=spec.source, target=spec.target, gt=spec.gt_text, basis=setting.basis, mu=setting.mu,
                 potential=setting.potential, protocol=protocol, options=_options_json(options))
 
 def _message(e:BaseException) -> str:
@@ -324,7 +262,7 @@ def _worker() -> str|None:
     except Exception: return None
 
 def _match_and_evaluate(row:dict, src:Shape, tgt:Shape, spec, setting, protocol, options, **given) -> None:
-    from fmhamil.evaluation import geodesic_error, summary
+    from fmhamil.evaluation import accuracy_curve, geodesic_error, summary
     from fmhamil.match import match
     gt = pair_ground_truth(spec, src, tgt)
     with serial():   # a sweep fills the cores with tasks already: no side-by-side threads inside one
@@ -332,7 +270,9 @@ def _match_and_evaluate(row:dict, src:Shape, tgt:Shape, spec, setting, protocol,
     tm = corr.timings
     row.update(time_fit=tm["fit"], time_orientation=tm["orientation"], time_refine=tm["refine"], time_conversion=tm["conversion"])
     t0 = time.perf_counter()
-    row.update(summary(geodesic_error(tgt.mesh, corr.p2p, gt)))
+    p2p = tgt.prepared.to_given(corr.p2p[src.prepared.index])          # the map in the files' numbering
+    err = geodesic_error(tgt.prepared.given, p2p, gt)
+    row.update(summary(err), gt_used=gt.origin, n_rows=gt.n_rows, curve=json.dumps(accuracy_curve(err, CURVE_THRESHOLDS)[1].round(6).tolist()))
     row["time_evaluation"] = time.perf_counter() - t0
     return corr
 
@@ -342,7 +282,7 @@ def run_pair(spec:PairSpec, setting:Setting, protocol:str, options:dict, src:Sha
     t0 = time.perf_counter()
     row = _base_row(spec, setting, protocol, options)
     lbo = sum(L.seconds for L in (Ls, Lt) if L is not None)
-    row.update(n_source=src.mesh.n_vertices, n_target=tgt.mesh.n_vertices, time_load=src.seconds + tgt.seconds,
+    row.update(n_source=src.n_file, n_target=tgt.n_file, time_load=src.seconds + tgt.seconds,
                time_basis=Bs.seconds + Bt.seconds + lbo, time_descriptors=Fs.seconds + Ft.seconds, time_geodesics=geo.seconds)
     try:
         _use_geodesics(tgt.mesh, geo.value)
@@ -360,7 +300,7 @@ def run_pair_naive(spec:PairSpec, setting:Setting, protocol:str, options:dict, c
     row = _base_row(spec, setting, protocol, options)
     try:
         src, tgt = load_shape(spec.source), load_shape(spec.target)
-        row.update(n_source=src.mesh.n_vertices, n_target=tgt.mesh.n_vertices, time_load=src.seconds + tgt.seconds)
+        row.update(n_source=src.n_file, n_target=tgt.n_file, time_load=src.seconds + tgt.seconds)
         corr = _match_and_evaluate(row, src, tgt, spec, setting, protocol, options, cache=cache)
         row.update(time_basis=corr.timings["bases"], time_descriptors=corr.timings["descriptors"], status="ok")
     except FmhamilError as e: row.update(status="failed", error=_message(e))
@@ -477,8 +417,8 @@ def _open_client(client, scheduler, n_workers, threads_per_worker, processes):
 
 def sweep(pairs, settings, out, protocol:str="default", options:dict|None=None, *, data_dir=None, client=None,
           scheduler:str|None=None, n_workers:int=2, threads_per_worker:int=1, processes:bool=True, resume:bool=True,
-          reuse:bool=True, cache=False, progress:bool=False) -> SweepResult:
-    "Run every pair × setting on Dask, writing one row per result to the CSV `out` as it completes; resumes (skips finished rows) unless `resume=False`."
+          reuse:bool=True, cache=False, progress=False) -> SweepResult:
+    "Run every pair × setting on Dask, writing one row per result to the CSV `out` as it completes; resumes (skips finished rows) unless `resume=False`; `progress`: True (a bar) or `f(done, total)` called after each row."
     t0 = time.perf_counter()
     pairs = as_pairs(pairs, data_dir)
     settings = list(settings)
@@ -525,11 +465,12 @@ def _run(client, plan:Plan, results:ResultsFile, protocol, options, progress:boo
         futures[key] = client.submit(fn, *[futures[a.key] if isinstance(a, Ref) else a for a in args], key=key, pure=False)
     pending = {futures[k]: k for k in plan.rows}
     futures.clear()                                  # the scheduler now frees each shape result when its last pair is done
-    bar = None
-    if progress:
+    bar, total = None, len(pending)
+    if progress is True:
         from tqdm import tqdm
         import sys
-        bar = tqdm(total=len(pending), desc="sweep", file=sys.stderr, leave=False, dynamic_ncols=True)
+        bar = tqdm(total=total, desc="sweep", file=sys.stderr, leave=False, dynamic_ncols=True)
+    report = progress if callable(progress) else None
     computed = failed = 0
     try:
         for fut in as_completed(list(pending)):
@@ -544,6 +485,7 @@ def _run(client, plan:Plan, results:ResultsFile, protocol, options, progress:boo
             computed += 1; failed += row["status"] != "ok"
             fut.release()
             if bar is not None: bar.update(1)
+            if report is not None: report(computed, total)
     finally:
         if bar is not None: bar.close()
     return computed, failed

@@ -17,8 +17,9 @@ import numpy as np
 from .errors import ConvergenceError, DataNotFoundError, FmhamilError, OptionError, ShapeError
 
 # %% auto #0
-__all__ = ['MAP_SUFFIXES', 'NORMALIZATION', 'DEMO_LABELS', 'progress', 'say', 'read_map', 'write_map_txt', 'cmd_info',
-           'cmd_basis', 'cmd_match', 'cmd_evaluate', 'cmd_table1', 'cmd_sweep', 'cmd_demo', 'build_parser', 'main']
+__all__ = ['NORMALIZATION', 'DEMO_LABELS', 'progress', 'say', 'StageProgress', 'read_map', 'write_map_txt', 'cmd_info',
+           'cmd_basis', 'cmd_match', 'cmd_evaluate', 'cmd_table1', 'cmd_sweep', 'cmd_benchmark', 'cmd_demo',
+           'build_parser', 'main']
 
 # %% ../nbs/09_cli.ipynb #45053f1d
 def progress(iterable=None, total:int|None=None, desc:str="", quiet:bool=False):
@@ -33,42 +34,42 @@ def say(msg:str, quiet:bool=False) -> None:
     from tqdm import tqdm
     tqdm.write(msg, file=sys.stderr)
 
+class StageProgress:
+    "Progress of a long run on stderr: a tqdm bar with the current stage on a terminal; elsewhere (a log, a pipe) one line per stage and at least every `every` seconds, so a batch log shows the run is alive. `quiet`: nothing."
+    def __init__(self, what:str, total:int|None=None, quiet:bool=False, every:float=30.0):
+        self.what, self.quiet, self.every, self.t0 = what, quiet, every, time.perf_counter()
+        self.tty = sys.stderr.isatty()
+        self.last = -float("inf")
+        self.bar = progress(total=total, desc=what, quiet=quiet) if self.tty and not quiet else None
+
+    def __call__(self, stage:str, done:int|None=None, force:bool=True) -> None:
+        "Report `stage` (with `done` steps finished); off a terminal a line is printed when `force` or `every` seconds passed."
+        if self.quiet: return
+        if self.bar is not None:
+            self.bar.set_postfix_str(stage)
+            if done is not None: self.bar.n = done; self.bar.refresh()
+            return
+        now = time.perf_counter()
+        if force or now - self.last >= self.every:
+            self.last = now
+            print(f"{self.what}: {stage} ({now - self.t0:.0f} s)", file=sys.stderr, flush=True)
+
+    def close(self) -> None:
+        if self.bar is not None: self.bar.close()
+
 def _one_line_warning(message, category, filename, lineno, file=None, line=None):
     "warnings.showwarning for the console: 'fmhamil: warning: ...' on one line of stderr."
     print(f"fmhamil: warning: {' '.join(str(message).split())}", file=sys.stderr if file is None else file)
 
 # %% ../nbs/09_cli.ipynb #78e8f686
-MAP_SUFFIXES = (".npz", ".npy", ".txt", ".csv", ".dat")
-
-def read_map(path, n_source:int, n_target:int, what:str="map", keys=("p2p",)) -> np.ndarray:
-    "A point map source → target read from .npz (first of `keys`), .npy or text (one target index per line), checked: (n_source,) int64 in 0..n_target-1."
-    from fmhamil.data import as_p2p
-    p = Path(path)
-    if not p.is_file():
-        kind = "is a folder, not a file" if p.is_dir() else "not found"
-        raise DataNotFoundError(f"{what} file {kind}: {str(p)!r}; check the path.")
-    ext = p.suffix.lower()
-    if ext not in MAP_SUFFIXES:
-        raise OptionError(f"unknown {what} file type {p.suffix!r} ({str(p)!r}); use .npz (key {keys[0]!r}), .npy, "
-                          "or .txt (one target index per line).")
-    try:
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")        # loadtxt's "input contained no data": the length check says it better
-            if ext == ".npz":
-                with np.load(p, allow_pickle=False) as z:
-                    key = next((k for k in keys if k in z.files), None)
-                    if key is None:
-                        raise ShapeError(f"{what} file {str(p)!r} has no {' or '.join(map(repr, keys))} array (it holds "
-                                         f"{sorted(z.files)}); write maps with `fmhamil match -o` or Correspondence.save.")
-                    a = z[key]
-            elif ext == ".npy": a = np.load(p, allow_pickle=False)
-            else: a = np.loadtxt(p, ndmin=1, delimiter="," if ext == ".csv" else None)
-    except FmhamilError: raise
-    except Exception as e:
-        raise ShapeError(f"cannot read a {what} from {str(p)!r} ({type(e).__name__}: {' '.join(str(e).split())}); "
-                         "it must hold one integer target index per source vertex.") from None
-    try: return as_p2p(a, n_source, n_target, what)
-    except ShapeError as e: raise ShapeError(f"{str(p)!r}: {e}") from None
+def read_map(path, n_source:int, n_target:int, what:str="map", base=0, keys=("p2p",)) -> np.ndarray:
+    "A point map source → target from a file (.npz first of `keys`, .npy, or text with one target index per line; 0-based unless `base` says otherwise), checked: (n_source,) int64 in 0..n_target-1."
+    from fmhamil.data import read_indices
+    a, missing = read_indices(path, n_target, base, what, keys=keys)
+    if a.size != n_source or missing.any():
+        raise ShapeError(f"{what} file {str(path)!r} has {a.size} entries but the source has {n_source} vertices: a map holds one "
+                         "target vertex per source vertex (is it the map of another pair, or reversed?).")
+    return a
 
 def write_map_txt(path, p2p) -> Path:
     "Write a point map as text, one target index per line (source vertex i on line i+1)."
@@ -83,39 +84,41 @@ def _npz_add(path, **arrays) -> None:
     np.savez(path, **d)
 
 # %% ../nbs/09_cli.ipynb #2f32a266
-def _mesh_summary(mesh) -> dict:
-    "Report, curvature and Gauss–Bonnet figures of one mesh, as a JSON-able dict."
+def _mesh_summary(mesh, strict:bool=False) -> dict:
+    "Report, preparation, curvature and Gauss–Bonnet figures of one mesh as read, as a JSON-able dict."
     from fmhamil.curvature import gaussian_curvature
-    from fmhamil.mesh import mesh_report, normalize_unit_area
+    from fmhamil.mesh import mesh_report, normalize_unit_area, prepare_mesh
     from fmhamil.operators import mass
     rep = mesh_report(mesh)
-    unit, _, scale = normalize_unit_area(mesh)
+    P = prepare_mesh(mesh, strict)                   # curvature is computed on what the pipeline would use
+    unit, _, scale = normalize_unit_area(P.mesh)
     K = gaussian_curvature(unit)
     gb = float((K * mass(unit, "mixed")).sum() / (2 * np.pi))
     q = np.percentile(K, [1, 50, 99])
     return dict(name=mesh.name, n_vertices=mesh.n_vertices, n_faces=mesh.n_faces, components=int(rep.n_components),
                 boundary_loops=int(rep.n_boundary_loops), euler_characteristic=int(rep.euler_characteristic),
-                valid=bool(rep.is_valid), area=float(rep.total_area), unit_area_scale=scale,
+                valid=bool(rep.is_valid), area=float(rep.total_area), unit_area_scale=scale, preparation=P.info(),
                 K_unit_area_p1_p50_p99=[float(x) for x in q], gauss_bonnet_chi=gb, report=str(rep))
 
 def cmd_info(args) -> dict:
     from fmhamil.mesh import load_mesh
-    from fmhamil.data import isometric_distortion, synthetic_pair
+    from fmhamil.data import isometric_distortion, same_triangulation, synthetic_pair
     if not args.meshes:
         pair = synthetic_pair(n_vertices=args.n_vertices, seed=args.seed)
         meshes, gt, label = [pair.source, pair.target], pair.gt, f"synthetic pair (n={args.n_vertices}, seed={args.seed})"
     else:
-        meshes = [load_mesh(p) for p in args.meshes]
-        gt, label = None, ", ".join(args.meshes)
-    out = dict(input=label, meshes=[_mesh_summary(m) for m in meshes])
-    if len(meshes) == 2 and (gt is not None or meshes[0].n_vertices == meshes[1].n_vertices):
+        meshes = [load_mesh(p, strict=args.strict) for p in args.meshes]
+        gt, label = None, ", ".join(args.meshes) if len(args.meshes) <= 4 else f"{len(args.meshes)} meshes"
+    out = dict(input=label, meshes=[_mesh_summary(m, args.strict) for m in meshes])
+    if len(meshes) == 2 and (gt is not None or same_triangulation(*meshes)):
         d = isometric_distortion(meshes[0], meshes[1], gt)
         out["isometric_distortion"] = {k: float(v) for k, v in d.items()}
-        out["distortion_ground_truth"] = "exact" if gt is not None else "identity (equal vertex counts, assumed)"
+        out["distortion_ground_truth"] = "exact" if gt is not None else "identity (one triangulation: same faces)"
     if not args.json:
         print(f"fmhamil info: {label}")
         for m in out["meshes"]:
             print(m["report"])
+            print(f"  prepared for matching: {m['preparation']['summary'].split(': ', 1)[1]}")
             print(f"  Gaussian curvature on the unit-area mesh: 1%/50%/99% = "
                   + " / ".join(f"{x:.3g}" for x in m["K_unit_area_p1_p50_p99"])
                   + f"; Gauss-Bonnet sum K dA / 2pi = {m['gauss_bonnet_chi']:.12g}")
@@ -126,19 +129,22 @@ def cmd_info(args) -> dict:
     return out
 
 def cmd_basis(args) -> dict:
-    from fmhamil.mesh import load_mesh
+    from fmhamil.mesh import load_mesh, prepare_mesh
     from fmhamil.basis import hamiltonian_basis, lbo_basis
-    mesh = load_mesh(args.mesh)
+    P = prepare_mesh(load_mesh(args.mesh, strict=args.strict), args.strict)
     t = time.perf_counter()
-    if args.basis == "lbo": B = lbo_basis(mesh, args.k, cache=None if args.cache else False)
-    else: B = hamiltonian_basis(mesh, args.k, args.mu, potential=args.potential, smooth=args.smooth,
+    if args.basis == "lbo": B = lbo_basis(P.mesh, args.k, cache=None if args.cache else False)
+    else: B = hamiltonian_basis(P.mesh, args.k, args.mu, potential=args.potential, smooth=args.smooth,
                                 normalize=args.normalize, cache=None if args.cache else False)
     el = time.perf_counter() - t
-    np.savez(args.out, vectors=B.vectors, values=B.values, mass=B.mass, kind=B.kind, mu=B.mu,
-             potential=np.zeros(0) if B.potential is None else B.potential)
-    out = dict(mesh=args.mesh, basis=B.kind, k=B.k, mu=B.mu, seconds=el, out=args.out,
+    # rows in the file's numbering: a merged or dropped vertex repeats its stand-in's row with zero mass, so Φᵀ A Φ = I still
+    own = P.kept[P.index] == np.arange(P.given.n_vertices)
+    np.savez(args.out, vectors=B.vectors[P.index], values=B.values, mass=np.where(own, B.mass[P.index], 0.0), kind=B.kind, mu=B.mu,
+             potential=np.zeros(0) if B.potential is None else B.potential[P.index], preparation=json.dumps(P.info()))
+    out = dict(mesh=args.mesh, basis=B.kind, k=B.k, mu=B.mu, seconds=el, out=args.out, preparation=P.info(),
                max_residual=B.info.get("max_residual"), first_values=B.values[:5].tolist())
     if not args.json:
+        if P.changed: print(f"prepared {P.summary()}")
         print(f"{B!r}: {el:.2f} s, residual {out['max_residual']}, first eigenvalues "
               + " ".join(f"{x:.4g}" for x in B.values[:5]) + f" -> {args.out}")
     return out
@@ -147,35 +153,51 @@ def cmd_basis(args) -> dict:
 NORMALIZATION = "geodesic distance on the target / sqrt(target area)"
 
 def _summary_text(s:dict) -> str:
-    return (f"mean error {s['mean']:.4f} (median {s['median']:.4f}); within 0.05: {100 * s['at_0.05']:.1f}%, "
+    return (f"mean error {s['mean']:.4f} (x100: {100 * s['mean']:.2f}; median {s['median']:.4f}); within 0.05: {100 * s['at_0.05']:.1f}%, "
             f"0.1: {100 * s['at_0.1']:.1f}%, 0.25: {100 * s['at_0.25']:.1f}%")
 
 def _load_pair_files(args):
     from fmhamil.mesh import load_mesh
-    return load_mesh(args.source), load_mesh(args.target)
+    return load_mesh(args.source, strict=args.strict), load_mesh(args.target, strict=args.strict)
+
+def _ground_truth(args, S, T, default=None):
+    "The ground truth named by --gt (a map file, two row files, 'identity' or 'auto'; `default` when --gt is not given), or None."
+    from fmhamil.data import read_ground_truth
+    spec = args.gt or default
+    if spec is None: return None
+    if isinstance(spec, list) and len(spec) > 2:
+        raise OptionError(f"--gt takes one map file, two row files (source, target), 'identity' or 'auto'; got {len(spec)} values.")
+    return read_ground_truth(spec, S, T, args.gt_base, args.source, args.target)
+
+def _prepared_lines(*prepared) -> list[str]:
+    "One line per mesh that was repaired or has something worth knowing (coincident vertices, components, boundaries)."
+    return [f"  prepared {P.summary()}" for P in prepared if not P.summary().endswith("nothing to repair")]
 
 def cmd_match(args) -> dict:
     "Correspondence SRC -> TGT saved to OUT.npz (and --txt); with --gt, its error summary."
     from fmhamil.evaluation import geodesic_error, summary
     from fmhamil.match import match
     S, T = _load_pair_files(args)
-    gt = read_map(args.gt, S.n_vertices, T.n_vertices, "ground truth", keys=("gt", "p2p")) if args.gt else None
+    gt = _ground_truth(args, S, T)                    # before the long run: a bad file fails at once
     mu = args.mu
     if mu is None and args.basis == "cmm":
         from fmhamil.cmm import MU_DEFAULT
         mu = MU_DEFAULT
-    say(f"fmhamil match: {S.name} ({S.n_vertices} v) -> {T.name} ({T.n_vertices} v), protocol {args.protocol!r} ...",
-        args.quiet or not sys.stderr.isatty())        # on a terminal only, like the bars: stderr stays for messages
+    bar = StageProgress(f"fmhamil match {S.name} -> {T.name}", total=None, quiet=args.quiet)
     t0 = time.perf_counter()
-    corr = match(S, T, args.protocol, basis=args.basis, k=args.k, k_final=args.k_final, mu=mu, potential=args.potential,
-                 refine=args.refine, cache=None if args.cache else False)
+    try:
+        corr = match(S, T, args.protocol, basis=args.basis, k=args.k, k_final=args.k_final, mu=mu, potential=args.potential,
+                     refine=args.refine, cache=None if args.cache else False, strict=args.strict, progress=bar)
+    finally: bar.close()
     out = dict(source=args.source, target=args.target, n_source=S.n_vertices, n_target=T.n_vertices, protocol=args.protocol,
                basis=corr.params["basis"], k=corr.params["k"], k_final=corr.params["k_final"], refine=corr.params["refine"],
                mu=corr.params["mu"] if corr.params["basis"] != "lbo" else None, seconds=time.perf_counter() - t0,
-               timings={k: float(v) for k, v in corr.timings.items()}, solver_warning=corr.info.get("solver", {}).get("warning"))
+               timings={k: float(v) for k, v in corr.timings.items()}, solver_warning=corr.info.get("solver", {}).get("warning"),
+               source_mesh=corr.source.info(), target_mesh=corr.target.info())
     if gt is not None:
         t1 = time.perf_counter()
-        out.update(ground_truth=args.gt, normalization=NORMALIZATION, **summary(geodesic_error(T, corr.p2p, gt)),
+        out.update(ground_truth=" ".join(args.gt), ground_truth_used=gt.origin, n_rows=gt.n_rows, normalization=NORMALIZATION,
+                   **summary(geodesic_error(T, corr.p2p, gt)),
                    seconds_evaluation=time.perf_counter() - t1)
     path = corr.save(args.out)
     _npz_add(path, summary=json.dumps(out))
@@ -184,26 +206,22 @@ def cmd_match(args) -> dict:
     if not args.json:
         print(f"fmhamil match: {S.name} ({S.n_vertices} v) -> {T.name} ({T.n_vertices} v), {out['basis']} basis, "
               f"protocol {args.protocol!r}, refine {out['refine']}: {out['seconds']:.1f} s")
-        if gt is not None: print(f"  vs {args.gt}: " + _summary_text(out))
-        print(f"wrote {path} (key 'p2p': source -> target; 'summary': JSON)" + (f", {out['txt']} (one target index per line)" if args.txt else ""))
+        for line in _prepared_lines(corr.source, corr.target): print(line)
+        if gt is not None: print(f"  vs {gt.origin} ({gt.n_rows} rows): " + _summary_text(out))
+        print(f"wrote {path} (key 'p2p': source -> target, indices of the files' vertices; 'summary': JSON)"
+              + (f", {out['txt']} (one target index per line)" if args.txt else ""))
     return out
 
 def cmd_evaluate(args) -> dict:
-    "Error summary of the map file MAP (SRC -> TGT) against --gt (default: identity, only for equal vertex counts)."
+    "Error summary of the map file MAP (SRC -> TGT) against --gt (default 'auto': the meshes' .vts rows, else the identity of one triangulation)."
     from fmhamil.evaluation import geodesic_error, summary
     S, T = _load_pair_files(args)
-    p2p = read_map(args.map, S.n_vertices, T.n_vertices, "map")
-    if args.gt:
-        gt, label = read_map(args.gt, S.n_vertices, T.n_vertices, "ground truth", keys=("gt", "p2p")), args.gt
-    elif S.n_vertices == T.n_vertices:
-        gt, label = np.arange(S.n_vertices), "identity (equal vertex counts, assumed)"
-    else:
-        raise ShapeError(f"no --gt given, and the identity cannot serve: {S.name} has {S.n_vertices} vertices and "
-                         f"{T.name} has {T.n_vertices}; pass the ground truth with --gt FILE.")
-    out = dict(source=args.source, target=args.target, map=args.map, ground_truth=label, n_source=S.n_vertices,
-               n_target=T.n_vertices, normalization=NORMALIZATION, **summary(geodesic_error(T, p2p, gt)))
+    p2p = read_map(args.map, S.n_vertices, T.n_vertices, "map", args.map_base)
+    gt = _ground_truth(args, S, T, default="auto")
+    out = dict(source=args.source, target=args.target, map=args.map, ground_truth=" ".join(args.gt or ["auto"]), ground_truth_used=gt.origin, n_rows=gt.n_rows,
+               n_source=S.n_vertices, n_target=T.n_vertices, normalization=NORMALIZATION, **summary(geodesic_error(T, p2p, gt)))
     if not args.json:
-        print(f"fmhamil evaluate: {args.map} ({S.name} {S.n_vertices} v -> {T.name} {T.n_vertices} v), ground truth: {label}")
+        print(f"fmhamil evaluate: {args.map} ({S.name} {S.n_vertices} v -> {T.name} {T.n_vertices} v), ground truth: {gt.origin} ({gt.n_rows} rows)")
         print(f"  {_summary_text(out)}  [{NORMALIZATION}]")
     return out
 
@@ -241,12 +259,48 @@ def cmd_sweep(args) -> dict:
     try: mus = [float(m) for m in _csv_list(args.mu, "mu")]
     except ValueError: raise OptionError(f"--mu must be comma-separated numbers, got {args.mu!r}.") from None
     settings = settings_grid(_csv_list(args.basis, "basis"), mus, _csv_list(args.potential, "potential"))
-    res = sweep(args.pairs, settings, args.out, args.protocol, dict(k=args.k, k_final=args.k_final, refine=args.refine),
-                data_dir=args.data, scheduler=args.scheduler, n_workers=args.workers, threads_per_worker=args.threads,
-                resume=not args.restart, reuse=not args.naive, cache=None if args.cache else False,
-                progress=not args.quiet and sys.stderr.isatty())
+    pairs = _sweep_pairs(args)
+    bar = StageProgress("fmhamil sweep", quiet=args.quiet)
+    try:
+        res = sweep(pairs, settings, args.out, args.protocol, dict(k=args.k, k_final=args.k_final, refine=args.refine),
+                    data_dir=args.data, scheduler=args.scheduler, n_workers=args.workers, threads_per_worker=args.threads,
+                    resume=not args.restart, reuse=not args.naive, cache=None if args.cache else False,
+                    progress=lambda done, total: bar(f"{done}/{total} rows", done, force=done == total))
+    finally: bar.close()
     if not args.json: print(res.format())
     return res.to_dict()
+
+def cmd_benchmark(args) -> dict:
+    "The field's table on a collection: seeded pairs of a split, mean x100 and accuracies per pair and in total, published figures beside."
+    from fmhamil.batch import settings_grid
+    from fmhamil.benchmark import benchmark
+    try: mus = [float(m) for m in _csv_list(args.mu, "mu")]
+    except ValueError: raise OptionError(f"--mu must be comma-separated numbers, got {args.mu!r}.") from None
+    settings = settings_grid(_csv_list(args.basis, "basis"), mus, _csv_list(args.potential, "potential"))
+    n = None if str(args.pairs).lower() == "all" else _positive_int(args.pairs)
+    inter = None if str(args.inter).lower() == "none" else float(args.inter)
+    bar = StageProgress(f"fmhamil benchmark {args.collection}", quiet=args.quiet)
+    try:
+        res = benchmark(args.collection, args.split, n, args.seed, inter, args.out, settings, args.protocol,
+                        dict(k=args.k, k_final=args.k_final, refine=args.refine), data_dir=args.data, scheduler=args.scheduler,
+                        n_workers=args.workers, resume=not args.restart,
+                        progress=lambda done, total: bar(f"{done}/{total} pairs", done, force=done == total))
+    finally: bar.close()
+    if not args.json:
+        print(res.format(per_pair=not args.totals_only))
+        print(f"wrote {', '.join(str(f) for f in res.files)}")
+    return res.to_dict()
+
+def _sweep_pairs(args) -> list:
+    "The pairs of --pairs in --data, with --gt (auto, identity, none) standing for the pairs whose ground truth is 'auto'."
+    import dataclasses
+    from fmhamil.datasets import as_pairs
+    from fmhamil.mesh import find_data_dir
+    pairs = as_pairs(args.pairs, find_data_dir(args.data, required=True) if args.pairs in ("intra-class", "all") else args.data)
+    gt = args.gt.lower()
+    if gt not in ("auto", "identity", "none"): raise OptionError(f"--gt for a sweep is auto, identity or none (files go in the pair list), got {args.gt!r}.")
+    default = {"auto": ("auto",), "identity": ("identity",), "none": ()}[gt]
+    return [dataclasses.replace(p, gt=default if p.gt == ("auto",) else p.gt, base=args.gt_base) for p in pairs]
 
 # %% ../nbs/09_cli.ipynb #3c05f18c
 DEMO_LABELS = {"lbo": "LBO", "hamiltonian": "Hamiltonian"}
@@ -332,6 +386,15 @@ def _positive_int(s:str) -> int:
     if v < 1: raise argparse.ArgumentTypeError(f"{v} must be >= 1")
     return v
 
+def _strict(parser) -> None:
+    parser.add_argument("--strict", action="store_true", help="refuse meshes with any defect instead of repairing them safely")
+
+def _gt_options(parser, what:str) -> None:
+    parser.add_argument("--gt", nargs="+", metavar="GT", help="ground truth: a map file (.txt/.npy/.npz), two row files "
+                        f"(SRC.vts TGT.vts), 'identity' or 'auto'; {what}")
+    parser.add_argument("--gt-base", choices=["auto", "0", "1"], default="auto",
+                        help="index base of ground-truth text files (default auto: .vts 1-based; a map holding 0 is 0-based, one holding n 1-based)")
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="fmhamil", description="Detail-preserving shape correspondence with Hamiltonian functional maps.",
                                 epilog="exit codes: 0 ok, 2 bad input, 3 solver failure, 130 interrupted")
@@ -341,6 +404,7 @@ def build_parser() -> argparse.ArgumentParser:
     i.add_argument("meshes", nargs="*", help="mesh files (.off .obj .ply .stl .mat); none: the synthetic pair")
     i.add_argument("--n-vertices", type=int, default=5000, help="synthetic pair resolution")
     i.add_argument("--seed", type=int, default=0)
+    _strict(i)
     i.set_defaults(func=cmd_info)
     b = sub.add_parser("basis", help="compute a Laplace-Beltrami or Hamiltonian basis and save it (.npz)")
     b.add_argument("mesh"); b.add_argument("-o", "--out", required=True)
@@ -351,13 +415,14 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--smooth", type=float, default=0.0)
     b.add_argument("--normalize", default="minmax")
     b.add_argument("--cache", action="store_true", help="use the on-disk basis cache")
+    _strict(b)
     b.set_defaults(func=cmd_basis)
     m = sub.add_parser("match", help="correspondence SRC -> TGT, saved as .npz (key p2p) [and .txt]; --gt adds its error summary",
                        description="Options left out take the --protocol preset (see fmhamil.match.PROTOCOLS).")
     m.add_argument("source", help="source mesh (.off .obj .ply .stl .mat)"); m.add_argument("target", help="target mesh")
     m.add_argument("-o", "--out", required=True, help="output .npz: p2p (source -> target), C, C_init, params, timings, info, summary")
     m.add_argument("--txt", help="also write the map as text, one target index per line")
-    m.add_argument("--gt", help="ground truth source -> target (.npz key p2p/gt, .npy, .txt): adds the error summary")
+    _gt_options(m, "adds the error summary at its rows")
     m.add_argument("--protocol", choices=["default", "paper"], default="default",
                    help="default: our best pipeline; paper: the paper's Table 1 protocol (k=100, GD, ICP)")
     m.add_argument("--basis", choices=["lbo", "hamiltonian", "cmm"], default=None, help="preset: lbo")
@@ -367,11 +432,14 @@ def build_parser() -> argparse.ArgumentParser:
     m.add_argument("--k-final", type=_positive_int, default=None, help="functions after ZoomOut (preset 100)")
     m.add_argument("--refine", choices=["icp", "zoomout", "none"], default=None, help="preset: default zoomout, paper icp")
     m.add_argument("--cache", action="store_true", help="use the on-disk basis cache")
+    _strict(m)
     m.set_defaults(func=cmd_match)
     e = sub.add_parser("evaluate", help="normalised geodesic error summary of a map file (mean, within 0.05 / 0.1 / 0.25)")
     e.add_argument("source"); e.add_argument("target")
     e.add_argument("map", help="map source -> target: .npz (key p2p), .npy, or .txt (one target index per line)")
-    e.add_argument("--gt", help="ground truth, same formats (default: identity, only if the vertex counts match)")
+    _gt_options(e, "default auto: the meshes' .vts rows, else the identity of one triangulation")
+    e.add_argument("--map-base", choices=["auto", "0", "1"], default="0", help="index base of a text MAP (default 0, as match writes it)")
+    _strict(e)
     e.set_defaults(func=cmd_evaluate)
     t = sub.add_parser("table1", help="the paper's Table 1 (LBO, CMM, Hamiltonian on wolf and david) and our pipeline; JSON, figures")
     t.add_argument("--data", default=None, help="reference data folder (default: ../shared/data or $FMHAMIL_DATA)")
@@ -388,7 +456,11 @@ def build_parser() -> argparse.ArgumentParser:
     t.set_defaults(func=cmd_table1)
     w = sub.add_parser("sweep", help="parameter sweep on Dask: pairs x bases x mu x potentials, one CSV row each (resumable)",
                        description="Rows go to --out as they finish; rerunning on the same --out skips the finished rows.")
-    w.add_argument("--pairs", default="intra-class", help="'intra-class' (all ordered pairs of one class in --data) or a file of 'source target [gt]' lines")
+    w.add_argument("--pairs", default="intra-class", help="'intra-class' (ordered pairs of one class in --data: one subject or animal), "
+                   "'all' (every pair of shapes that correspond) or a file of 'source target [gt [gt_target]]' lines")
+    w.add_argument("--gt", default="auto", help="ground truth of pairs that name none: auto (the .vts rows beside the meshes, else the "
+                   "identity of one triangulation; default), identity, or none")
+    w.add_argument("--gt-base", choices=["auto", "0", "1"], default="auto", help="index base of the ground-truth files (default auto)")
     w.add_argument("--data", default=None, help="data folder (default: ../shared/data or $FMHAMIL_DATA); relative paths of a pair file are read from it")
     w.add_argument("--basis", default="lbo,hamiltonian", help="comma-separated subset of lbo,hamiltonian,cmm (default lbo,hamiltonian)")
     w.add_argument("--mu", default="5000", help="comma-separated weights of the potential, e.g. 0,10,100,1000 (default 5000)")
@@ -405,12 +477,36 @@ def build_parser() -> argparse.ArgumentParser:
     w.add_argument("--naive", action="store_true", help="compute every row from scratch (no shared per-shape tasks): the baseline")
     w.add_argument("--cache", action="store_true", help="also use the on-disk basis cache")
     w.set_defaults(func=cmd_sweep)
+    k = sub.add_parser("benchmark", help="the field's table on a collection (faust_r, tosca_r, ...): seeded pairs, mean x100, accuracies",
+                       description="Pairs of one split of the collection (fmhamil.datasets.benchmark_pairs), matched on Dask with shared "
+                                   "per-shape work; per pair and in total: mean geodesic error / sqrt(area) x100, %% of rows within "
+                                   "0.05 / 0.1 / 0.25, seconds per pair. Resumes from --out/results.csv.")
+    k.add_argument("collection", help="a collection folder, or its name in the data folder (faust_r, tosca_r, faust)")
+    k.add_argument("--split", choices=["tuning", "report", "test", "all"], default="report",
+                   help="which shapes (FAUST: subjects 0-3 tuning, 4-7 report; others: alternate poses of a class); default report")
+    k.add_argument("--pairs", default="100", help="number of seeded pairs (default 100), or 'all'")
+    k.add_argument("--seed", type=int, default=0, help="seed of the pair list (default 0)")
+    k.add_argument("--inter", default="0.5", help="fraction of pairs between different subjects (default 0.5; 'none': any pair)")
+    k.add_argument("--data", default=None, help="data folder (default: ../shared/data or $FMHAMIL_DATA)")
+    k.add_argument("--out", default="fmhamil_benchmark", help="folder for results.csv, benchmark.json, accuracy.png")
+    k.add_argument("--basis", default="lbo", help="comma-separated subset of lbo,hamiltonian,cmm (default lbo)")
+    k.add_argument("--mu", default="5000", help="comma-separated weights of the potential (Hamiltonian, CMM)")
+    k.add_argument("--potential", default="gaussian", help="comma-separated potentials of the Hamiltonian basis")
+    k.add_argument("--protocol", choices=["default", "paper"], default="default")
+    k.add_argument("-k", type=_positive_int, default=None, help="functions in the fit (preset)")
+    k.add_argument("--k-final", type=_positive_int, default=None, help="functions after ZoomOut (preset)")
+    k.add_argument("--refine", choices=["icp", "zoomout", "none"], default=None, help="refinement (preset)")
+    k.add_argument("--scheduler", default=None, metavar="ADDRESS", help="run on this Dask scheduler instead of a local cluster")
+    k.add_argument("--workers", type=_positive_int, default=2, help="local cluster: worker processes (default 2)")
+    k.add_argument("--restart", action="store_true", help="recompute every pair instead of resuming --out/results.csv")
+    k.add_argument("--totals-only", action="store_true", help="print the totals, not every pair")
+    k.set_defaults(func=cmd_benchmark)
     d = sub.add_parser("demo", help="the main job on the embedded synthetic pair: LBO vs Hamiltonian maps, errors, figures")
     d.add_argument("--out", default="fmhamil_demo", help="output folder (default: fmhamil_demo)")
     d.add_argument("--n-vertices", type=int, default=3000)
     d.add_argument("--seed", type=int, default=0)
     d.set_defaults(func=cmd_demo)
-    for s in (i, b, m, e, w, d): _common(s)
+    for s in (i, b, m, e, w, k, d): _common(s)
     return p
 
 def main(argv=None) -> int:

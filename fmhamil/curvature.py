@@ -9,7 +9,8 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.linalg import splu
 
-from .errors import OptionError, as_vertex_array
+from .errors import OptionError
+from .validate import as_vertex_array
 from .mesh import TriMesh, vertex_normals
 from .operators import _require_positive, mass, stiffness
 

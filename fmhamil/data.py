@@ -13,14 +13,16 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import DataNotFoundError, MeshError, OptionError, ShapeError
+from .errors import DataNotFoundError, FmhamilError, MeshError, OptionError, ShapeError
 from .mesh import (TriMesh, check_mesh, clean, edges, find_data_dir, largest_component, load_mesh,
                           mesh_report, total_area)
+from .validate import as_p2p, as_vertex_indices
 
 # %% auto #0
-__all__ = ['KNOWN_PAIRS', 'PAIR_ALIASES', 'round_cone_sdf', 'Creature', 'creature', 'marching_tetrahedra', 'project_to_surface',
-           'synthetic_shape', 'triangle_quality', 'pose_transforms', 'skinning_weights', 'articulate',
-           'inverse_permutation', 'permute_vertices', 'permute_faces', 'as_p2p', 'ShapePair', 'edge_distortion',
+__all__ = ['GT_BASES', 'KNOWN_PAIRS', 'PAIR_ALIASES', 'round_cone_sdf', 'Creature', 'creature', 'marching_tetrahedra',
+           'project_to_surface', 'synthetic_shape', 'triangle_quality', 'pose_transforms', 'skinning_weights',
+           'articulate', 'inverse_permutation', 'permute_vertices', 'permute_faces', 'GroundTruth', 'as_ground_truth',
+           'same_triangulation', 'read_indices', 'row_file', 'read_ground_truth', 'ShapePair', 'edge_distortion',
            'isometric_distortion', 'synthetic_pair', 'list_pairs', 'load_pair']
 
 # %% ../nbs/02a_data.ipynb #e07a6334
@@ -306,52 +308,209 @@ def permute_faces(mesh:TriMesh, perm) -> TriMesh:
     "Reorder faces: new face j is old face `perm[j]` (vertices untouched)."
     return mesh.copy(faces=mesh.faces[_as_permutation(perm, mesh.n_faces, "face perm")])
 
-# %% ../nbs/02a_data.ipynb #c7d5d88d
-def as_p2p(p2p, n_source:int, n_target:int, name:str="gt", source:str="source", target:str="target") -> np.ndarray:
-    "A point-to-point map source→target as an int64 array (n_source,) of target indices; raises ShapeError if it is not one."
-    try: a = np.asarray(p2p)
-    except Exception as e:
-        raise ShapeError(f"{name} must be an integer array of target vertex indices, got {type(p2p).__name__} ({e}).") from None
-    if a.ndim == 2 and 1 in a.shape: a = a.reshape(-1)       # a column or row vector from a text file
-    if a.ndim != 1 or a.shape[0] != n_source:
-        raise ShapeError(f"{name} has shape {a.shape} but the {source} has {n_source} vertices: a map source -> target "
-                         f"holds one target index per source vertex, shape ({n_source},).")
-    if a.dtype == bool or not (np.issubdtype(a.dtype, np.integer) or np.issubdtype(a.dtype, np.floating)):
-        raise ShapeError(f"{name} must hold integer target vertex indices, got dtype {a.dtype}.")
-    if np.issubdtype(a.dtype, np.floating):
-        if not (np.isfinite(a).all() and (a == np.round(a)).all()):
-            raise ShapeError(f"{name} holds non-integer values; it must hold target vertex indices 0..{n_target - 1}.")
-    a = a.astype(np.int64)
-    lo, hi = (int(a.min()), int(a.max())) if a.size else (0, 0)
-    if lo < 0 or hi >= n_target:
-        hint = (" It looks 1-based (MATLAB): subtract 1." if lo >= 1 and hi == n_target
-                else " Is the map reversed (target -> source)?" if lo >= 0 else "")
-        raise ShapeError(f"{name} holds target indices in [{lo}, {hi}] but the {target} has {n_target} vertices "
-                         f"(valid: 0..{n_target - 1}).{hint}")
-    return a
+# %% ../nbs/02a_data.ipynb #3518dbde
+@dataclass(frozen=True, eq=False, repr=False)
+class GroundTruth:
+    "Known correspondences: row k pairs source vertex `source_rows[k]` with target vertex `target_rows[k]` (0-based, numbering of the meshes as given)."
+    source_rows: np.ndarray
+    target_rows: np.ndarray
+    n_source: int
+    n_target: int
+    origin: str = ""
 
+    def __post_init__(self):
+        rs = as_vertex_indices(self.source_rows, self.n_source, "source rows of the ground truth")
+        rt = as_vertex_indices(self.target_rows, self.n_target, "target rows of the ground truth")
+        if rs.size != rt.size:
+            raise ShapeError(f"the ground truth has {rs.size} source rows but {rt.size} target rows ({self.origin or 'rows'}); "
+                             "row k of one must correspond to row k of the other: pass row files of the same length.")
+        if rs.size == 0: raise ShapeError(f"the ground truth ({self.origin or 'rows'}) has no rows.")
+        for a in (rs, rt): a.flags.writeable = False
+        object.__setattr__(self, "source_rows", rs); object.__setattr__(self, "target_rows", rt)
+
+    @classmethod
+    def from_map(cls, p2p, n_source:int, n_target:int, origin:str="map") -> "GroundTruth":
+        "A dense map source → target: one target vertex per source vertex."
+        g = as_p2p(p2p, n_source, n_target, "gt")
+        return cls(np.arange(n_source), g, n_source, n_target, origin)
+
+    @classmethod
+    def identity(cls, n:int, origin:str="identity (one triangulation)") -> "GroundTruth":
+        return cls(np.arange(n), np.arange(n), n, n, origin)
+
+    @property
+    def n_rows(self) -> int: return int(self.source_rows.size)
+
+    @property
+    def is_map(self) -> bool:
+        "True when the rows are every source vertex in order (a dense map)."
+        return self.n_rows == self.n_source and bool((self.source_rows == np.arange(self.n_source)).all())
+
+    def as_map(self) -> np.ndarray:
+        "The dense map (n_source,) of a dense ground truth; ShapeError for row correspondences."
+        if not self.is_map:
+            raise ShapeError(f"this ground truth ({self.origin}) holds {self.n_rows} rows, not one target per source vertex "
+                             f"({self.n_source}); use it where rows are accepted (geodesic_error takes it as is).")
+        return self.target_rows
+
+    def reversed(self) -> "GroundTruth":
+        "The same rows, target → source."
+        return GroundTruth(self.target_rows, self.source_rows, self.n_target, self.n_source, self.origin)
+
+    def __repr__(self):
+        kind = "dense map" if self.is_map else f"{self.n_rows} rows"
+        return f"GroundTruth({kind}, {self.n_source} -> {self.n_target} vertices, {self.origin})"
+
+def as_ground_truth(gt, n_source:int, n_target:int) -> GroundTruth:
+    "`gt` as a GroundTruth: a GroundTruth, 'identity', a dense map (n_source,), or a pair (source_rows, target_rows) of index arrays."
+    if isinstance(gt, GroundTruth):
+        if (gt.n_source, gt.n_target) != (n_source, n_target):
+            raise ShapeError(f"the ground truth is for meshes of {gt.n_source} and {gt.n_target} vertices, but these have "
+                             f"{n_source} and {n_target}; pass the ground truth of this pair.")
+        return gt
+    if isinstance(gt, str) and gt == "identity":
+        if n_source != n_target:
+            raise ShapeError(f"gt='identity' needs equal vertex counts, but the source has {n_source} and the target {n_target}; "
+                             "pass the ground truth explicitly.")
+        return GroundTruth.identity(n_source, "identity (as asked)")
+    if isinstance(gt, (tuple, list)) and len(gt) == 2 and all(np.ndim(x) == 1 for x in gt):
+        return GroundTruth(gt[0], gt[1], n_source, n_target, "rows")
+    return GroundTruth.from_map(gt, n_source, n_target)
+
+def same_triangulation(source:TriMesh, target:TriMesh) -> bool:
+    "True when both meshes have the same vertex count and exactly the same faces: then the identity is their ground truth."
+    return source.n_vertices == target.n_vertices and np.array_equal(source.faces, target.faces)
+
+GT_BASES = ("auto", 0, 1)
+_BASE_RULE = ("fmhamil's rule: .vts files are 1-based, .npy/.npz 0-based; a text map is 0-based if it holds a 0 and not n, "
+              "1-based if it holds the vertex count n (no such vertex 0-based) and no 0")
+
+def _as_base(base):
+    if base in ("auto", None): return "auto"
+    try: b = int(base)
+    except (TypeError, ValueError): b = None
+    if b not in (0, 1): raise OptionError(f"base must be 'auto', 0 or 1, got {base!r}.")
+    return b
+
+def read_indices(path, n:int, base="auto", what:str="ground truth", keys=("gt", "p2p")) -> tuple[np.ndarray, np.ndarray]:
+    "Vertex indices from a file (.vts / text / .npy / .npz, first of `keys`), made 0-based by `base` ('auto': the rule above): (indices (r,) int64, missing (r,) bool: 0 entries of a 1-based map)."
+    p = Path(path)
+    if not p.is_file():
+        raise DataNotFoundError(f"{what} file {'is a folder' if p.is_dir() else 'not found'}: {str(p)!r}; check the path.")
+    ext, base = p.suffix.lower(), _as_base(base)
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")               # loadtxt's "no data": the length checks say it better
+            if ext == ".npy": a = np.load(p, allow_pickle=False)
+            elif ext == ".npz":
+                with np.load(p, allow_pickle=False) as z:
+                    key = next((k for k in keys if k in z.files), None)
+                    if key is None:
+                        raise ShapeError(f"{what} file {str(p)!r} holds {sorted(z.files)}, none named {' or '.join(map(repr, keys))}.")
+                    a = z[key]
+            else: a = np.loadtxt(p, ndmin=1, delimiter="," if ext == ".csv" else None)
+    except FmhamilError: raise
+    except Exception as e:
+        raise ShapeError(f"cannot read {what} indices from {str(p)!r} ({type(e).__name__}: {' '.join(str(e).split())}); "
+                         "it must hold one integer vertex index per line.") from None
+    a = np.asarray(a)
+    if a.ndim == 2 and 1 in a.shape: a = a.reshape(-1)
+    if a.ndim != 1 or a.size == 0:
+        raise ShapeError(f"{what} file {str(p)!r} must hold a column of vertex indices, got shape {a.shape}.")
+    if not (np.issubdtype(a.dtype, np.integer) or (np.issubdtype(a.dtype, np.floating) and np.isfinite(a).all()
+                                                   and (a == np.round(a)).all())):
+        raise ShapeError(f"{what} file {str(p)!r} holds non-integer values; it must hold vertex indices.")
+    a = a.astype(np.int64)
+    lo, hi = int(a.min()), int(a.max())
+    if base == "auto":
+        if ext == ".vts": base = 1
+        elif ext in (".npy", ".npz"): base = 0
+        elif hi == n and lo > 0: base = 1
+        elif lo == 0 and hi < n: base = 0
+        else:
+            raise ShapeError(f"cannot tell whether {what} file {str(p)!r} is 0- or 1-based: its indices span [{lo}, {hi}] for a "
+                             f"mesh of {n} vertices ({_BASE_RULE}); pass base=0 or base=1 (--gt-base 0|1).")
+    if base == 0:
+        if hi == n and lo >= 1:
+            raise ShapeError(f"{what} file {str(p)!r} holds the index {n}, which does not exist 0-based on a mesh of {n} vertices: "
+                             f"the file is 1-based; pass base=1 (--gt-base 1).")
+        if lo < 0 or hi >= n:
+            raise ShapeError(f"{what} file {str(p)!r} holds indices in [{lo}, {hi}] but the mesh has {n} vertices (0-based: 0..{n - 1}); "
+                             "is it the file of another mesh?")
+        return a, np.zeros(a.size, bool)
+    if lo < 0 or hi > n or (ext == ".vts" and lo < 1):
+        raise ShapeError(f"{what} file {str(p)!r} holds indices in [{lo}, {hi}] but the mesh has {n} vertices (1-based: 1..{n}); "
+                         "is it the file of another mesh?")
+    return a - 1, a == 0
+
+def row_file(mesh_path) -> Path|None:
+    "The row file (`.vts`) beside a mesh file, if there is one."
+    if mesh_path is None: return None
+    f = Path(mesh_path).with_suffix(".vts")
+    return f if f.is_file() else None
+
+def read_ground_truth(spec, source:TriMesh, target:TriMesh, base="auto", source_path=None, target_path=None) -> GroundTruth:
+    "The ground truth of a pair from `spec`: 'identity', 'auto' (the meshes' `.vts` files, else the identity of one triangulation), a dense map file, two row files (source, target), or arrays (see `as_ground_truth`)."
+    n_s, n_t = source.n_vertices, target.n_vertices
+    if isinstance(spec, (list, tuple)) and len(spec) == 1: spec = spec[0]
+    if isinstance(spec, str) and spec == "auto":
+        a, b = row_file(source_path), row_file(target_path)
+        if a is not None and b is not None: return read_ground_truth((a, b), source, target, base)
+        if same_triangulation(source, target): return GroundTruth.identity(n_s)
+        raise ShapeError(f"no ground truth for {source.name or 'source'} -> {target.name or 'target'}: no .vts row files beside "
+                         "the meshes, and they are not one triangulation (different faces), so the identity is no ground truth; "
+                         "pass it explicitly (--gt FILE, --gt SRC.vts TGT.vts, or --gt identity).")
+    if isinstance(spec, (str, Path)) and str(spec) != "identity":
+        p = Path(spec)
+        if p.suffix.lower() == ".vts":
+            raise ShapeError(f"{str(p)!r} lists rows of one shape; row ground truth needs two files, the source's and the target's "
+                             "(--gt SRC.vts TGT.vts, or gt=(src_rows, tgt_rows)).")
+        g, missing = read_indices(p, n_t, base, "ground-truth map")
+        if g.size != n_s:
+            raise ShapeError(f"ground-truth map {str(p)!r} has {g.size} entries but the source has {n_s} vertices: a map holds one target "
+                             "vertex per source vertex (row files come in pairs: --gt SRC.vts TGT.vts).")
+        rows = np.flatnonzero(~missing)
+        return GroundTruth(rows, g[rows], n_s, n_t, f"map {p.name}" + (f" ({int(missing.sum())} vertices without counterpart)" if missing.any() else ""))
+    if (isinstance(spec, (tuple, list)) and len(spec) == 2 and all(isinstance(x, (str, Path)) for x in spec)):
+        (rs, ms), (rt, mt) = read_indices(spec[0], n_s, base, "source row"), read_indices(spec[1], n_t, base, "target row")
+        if rs.size != rt.size:
+            raise ShapeError(f"mismatched row files: {Path(spec[0]).name} has {rs.size} rows and {Path(spec[1]).name} has {rt.size}; "
+                             "row k of one must correspond to row k of the other (files of the same pair of collections).")
+        keep = ~(ms | mt)
+        return GroundTruth(rs[keep], rt[keep], n_s, n_t, f"rows {Path(spec[0]).name} <-> {Path(spec[1]).name}")
+    return as_ground_truth(spec, n_s, n_t)
+
+# %% ../nbs/02a_data.ipynb #c7d5d88d
 @dataclass(frozen=True, eq=False, repr=False)
 class ShapePair:
-    "Source and target meshes with an optional ground-truth map `gt` (n_source,) int64: source vertex i ↔ target vertex gt[i]."
+    "Source and target meshes with their ground truth: `gt` (n_source,) int64 when it is a dense map (source vertex i ↔ target vertex gt[i]), `ground_truth` (a GroundTruth, below: rows) in every case, or neither."
     name: str
     source: TriMesh
     target: TriMesh
     gt: np.ndarray|None = None
+    ground_truth: "GroundTruth|None" = None
 
     def __post_init__(self):
-        if self.gt is not None:
-            g = as_p2p(self.gt, self.source.n_vertices, self.target.n_vertices, "gt")
-            g.flags.writeable = False
-            object.__setattr__(self, "gt", g)
+        n_s, n_t = self.source.n_vertices, self.target.n_vertices
+        if self.gt is not None and self.ground_truth is not None:
+            raise OptionError("pass gt (a dense map) or ground_truth (a GroundTruth), not both.")
+        g = self.ground_truth
+        if self.gt is not None: g = GroundTruth.from_map(self.gt, n_s, n_t, "map")
+        elif g is not None: g = as_ground_truth(g, n_s, n_t)
+        object.__setattr__(self, "ground_truth", g)
+        object.__setattr__(self, "gt", g.target_rows if g is not None and g.is_map else None)
 
     def __repr__(self):
-        gt = "no ground truth" if self.gt is None else f"gt: {self.gt.size} target indices"
+        g = self.ground_truth
+        gt = "no ground truth" if g is None else f"gt: {g.n_target and g.n_rows} {'target indices' if g.is_map else 'rows'}"
         return (f"ShapePair({self.name!r}: {self.source.name or 'source'} ({self.source.n_vertices} v, {self.source.n_faces} f) -> "
                 f"{self.target.name or 'target'} ({self.target.n_vertices} v, {self.target.n_faces} f), {gt})")
 
     def reversed(self) -> "ShapePair":
-        "The pair target → source, with the inverse ground truth (needs a bijective `gt`)."
+        "The pair target → source, with the inverse ground truth (rows: swapped; a dense `gt` must be a bijection)."
         g = None
+        if self.ground_truth is not None and self.gt is None:
+            return ShapePair(f"{self.name}-reversed", self.target, self.source, ground_truth=self.ground_truth.reversed())
         if self.gt is not None:
             if self.source.n_vertices != self.target.n_vertices or np.unique(self.gt).size != self.gt.size:
                 raise ShapeError(f"gt of {self.name!r} is not a bijection ({np.unique(self.gt).size} distinct targets for "
@@ -399,7 +558,7 @@ def synthetic_pair(n_vertices:int=5000, seed:int=0, shuffle:bool=True, strength:
         tgt = tgt.copy(faces=np.take_along_axis(F, (np.arange(3) + roll) % 3, 1))
     return ShapePair(f"synthetic{n_vertices}-seed{seed}", src, tgt, gt)
 
-# %% ../nbs/02a_data.ipynb #3518dbde
+# %% ../nbs/02a_data.ipynb #7a3c5d04
 KNOWN_PAIRS = {"wolf": ("tosca/wolf0.off", "tosca/wolf2.off"),
                "david": ("tosca/david0.off", "tosca/david1.off"),
                "faust": ("faust/tr_reg_000.off", "faust/tr_reg_007.off")}
@@ -411,51 +570,13 @@ def list_pairs(data_dir=None) -> list[str]:
     have = [k for k, (a, b) in KNOWN_PAIRS.items() if d is not None and (d / a).is_file() and (d / b).is_file()]
     return ["synthetic"] + have
 
-def _read_gt(path:Path) -> np.ndarray:
-    "A map stored as .txt (one index per line), .npy, or .npz with key 'p2p' or 'gt'."
-    if not path.is_file():
-        raise DataNotFoundError(f"ground-truth file {str(path)!r} not found; check the path, or pass the array itself.")
-    ext = path.suffix.lower()
-    try:
-        if ext == ".npy": return np.load(path, allow_pickle=False)
-        if ext == ".npz":
-            with np.load(path, allow_pickle=False) as z:
-                for k in ("p2p", "gt"):
-                    if k in z.files: return z[k]
-                raise ShapeError(f"{str(path)!r} holds {z.files}, none named 'p2p' or 'gt'; save the map under one of those keys.")
-        if ext in (".txt", ".csv", ".dat"): return np.loadtxt(path, ndmin=1)
-    except (ValueError, OSError) as e:
-        raise ShapeError(f"cannot read a map from {str(path)!r}: {e}; it must hold one integer target index per source vertex.") from None
-    raise OptionError(f"unknown ground-truth file type {ext!r} ({str(path)!r}); use .txt, .npy or .npz (key 'p2p' or 'gt').")
-
-def _load_repaired(path:Path) -> tuple[TriMesh, np.ndarray|None]:
-    "Load a mesh; if it has defects, repair it with `clean` (warning) and return old_to_new (else None)."
-    mesh = load_mesh(path, check=False)
-    if mesh_report(mesh).is_valid: return mesh, None
-    new, old_to_new, rep = clean(mesh)
-    warnings.warn(f"{path.name}: repaired on loading ({str(rep).replace(chr(10), ';')}).", stacklevel=3)
-    return new, old_to_new
-
-def _carry_gt(gt:np.ndarray, s_map, t_map, n_source:int) -> np.ndarray:
-    "Ground truth of the repaired meshes from that of the originals and the repairs' old_to_new maps."
-    if s_map is None and t_map is None: return gt
-    g = gt if t_map is None else t_map[gt]
-    if s_map is not None:
-        keep = s_map >= 0
-        out = np.full(n_source, -1, np.int64); out[s_map[keep][::-1]] = g[keep][::-1]   # merged vertices: the lowest old index wins
-        g = out
-    if (g < 0).any():
-        raise ShapeError(f"{int((g < 0).sum())} source vertices correspond to target vertices that were removed when repairing "
-                         "the target; repair both meshes yourself (fmhamil.mesh.clean) and pass the matching gt.")
-    return g
-
-def load_pair(name, data_dir=None, gt=None, repair:bool=True) -> ShapePair:
-    "A known pair by name ('wolf', 'david'/'human', 'faust', 'synthetic') or `(src_path, tgt_path)` with `gt` (array, .txt/.npy/.npz path, 'identity' or None)."
+def load_pair(name, data_dir=None, gt="auto", base="auto") -> ShapePair:
+    "A known pair by name ('wolf', 'david'/'human', 'faust', 'synthetic') or `(src_path, tgt_path)`; meshes as written, ground truth from `gt` (see `read_ground_truth`; 'auto' finds it or leaves none)."
     if isinstance(name, str):
         key = PAIR_ALIASES.get(name.lower(), name.lower())
         if key == "synthetic":
             p = synthetic_pair()
-            return p if gt is None else ShapePair(p.name, p.source, p.target, gt)
+            return p if isinstance(gt, str) and gt == "auto" else ShapePair(p.name, p.source, p.target, ground_truth=as_ground_truth(gt, p.source.n_vertices, p.target.n_vertices))
         if key not in KNOWN_PAIRS:
             raise OptionError(f"unknown pair {name!r}; known: {sorted([*KNOWN_PAIRS, *PAIR_ALIASES, 'synthetic'])}, "
                               "or pass (source_path, target_path).")
@@ -465,26 +586,17 @@ def load_pair(name, data_dir=None, gt=None, repair:bool=True) -> ShapePair:
         if missing:
             raise DataNotFoundError(f"pair {key!r} needs {missing}, not found in {str(d)!r}; list_pairs() shows the pairs available there.")
         label = key
-        if gt is None: gt = "identity"                          # these datasets share one triangulation per pair
     else:
         try: src_p, tgt_p = name
         except (TypeError, ValueError):
             raise OptionError(f"load_pair takes a pair name or a (source_path, target_path) tuple, got {name!r}.") from None
         paths = [Path(p) if data_dir is None or Path(p).is_absolute() else Path(data_dir) / p for p in (src_p, tgt_p)]
         label = f"{paths[0].stem}-{paths[1].stem}"
-    if repair:
-        (S, s_map), (T, t_map) = _load_repaired(paths[0]), _load_repaired(paths[1])
+    S, T = load_mesh(paths[0]), load_mesh(paths[1])
+    if gt is None: g = None
     else:
-        (S, s_map), (T, t_map) = (load_mesh(paths[0]), None), (load_mesh(paths[1]), None)
-    n_s = S.n_vertices if s_map is None else s_map.size         # vertex counts of the files as read
-    n_t = T.n_vertices if t_map is None else t_map.size
-    if isinstance(gt, str) and gt == "identity":
-        if n_s != n_t:
-            raise ShapeError(f"gt='identity' needs equal vertex counts, but {paths[0].name} has {n_s} and {paths[1].name} has {n_t}; "
-                             "pass the ground truth explicitly.")
-        gt = np.arange(n_s)
-    elif isinstance(gt, (str, Path)):
-        gt = _read_gt(Path(gt))
-    if gt is not None:
-        gt = _carry_gt(as_p2p(gt, n_s, n_t, "gt"), s_map, t_map, S.n_vertices)
-    return ShapePair(label, S, T, gt)
+        try: g = read_ground_truth(gt, S, T, base, *paths)
+        except ShapeError:
+            if not (isinstance(gt, str) and gt == "auto"): raise
+            g = None                                            # 'auto' found nothing: a pair without ground truth
+    return ShapePair(label, S, T, ground_truth=g)

@@ -8,7 +8,8 @@ from __future__ import annotations
 import numpy as np
 
 from .basis import Basis
-from .errors import NonFiniteError, OptionError, ShapeError, as_vertex_array
+from .errors import NonFiniteError, OptionError, ShapeError
+from .validate import as_vertex_array
 
 # %% auto #0
 __all__ = ['ZERO_RTOL', 'DESCRIPTOR_KINDS', 'descriptor_spectrum', 'hks_times', 'hks', 'wks_energies', 'wks', 'hks_landmarks',

@@ -5,12 +5,10 @@
 # %% ../nbs/00_errors.ipynb #1c0c42c2
 from __future__ import annotations
 
-import numpy as np
-
 # %% auto #0
 __all__ = ['FmhamilError', 'MeshFileError', 'MeshFormatError', 'MeshError', 'EmptyMeshError', 'NonTriangleError',
            'NonFiniteError', 'FaceIndexError', 'DegenerateFaceError', 'DuplicateVertexError', 'UnreferencedVertexError',
-           'NonManifoldError', 'ShapeError', 'ConvergenceError', 'DataNotFoundError', 'OptionError', 'as_vertex_array']
+           'NonManifoldError', 'ShapeError', 'ConvergenceError', 'DataNotFoundError', 'OptionError']
 
 # %% ../nbs/00_errors.ipynb #c7df254a
 class FmhamilError(Exception):
@@ -60,20 +58,3 @@ class DataNotFoundError(FmhamilError, FileNotFoundError):
 
 class OptionError(FmhamilError, ValueError):
     "An argument has a value fmhamil does not accept (unknown name, out-of-range number)."
-
-# %% ../nbs/00_errors.ipynb #6764134f
-def as_vertex_array(x, n:int, name:str="array", ndim:int|None=None, finite:bool=True) -> np.ndarray:
-    "`x` as a float64 array whose first axis has length `n` (one row per vertex); raises `ShapeError`/`NonFiniteError`."
-    try: a = np.asarray(x, dtype=np.float64)
-    except (TypeError, ValueError) as e:
-        raise ShapeError(f"{name} must be numeric, one value per vertex; got {type(x).__name__} ({e}).") from None
-    if a.ndim == 0 or a.shape[0] != n:
-        raise ShapeError(f"{name} has shape {a.shape} but the mesh has {n} vertices: "
-                         f"pass one value (or row) per vertex, shape ({n},) or ({n}, d).")
-    if ndim is not None and a.ndim != ndim:
-        raise ShapeError(f"{name} must be {ndim}-dimensional, got shape {a.shape}.")
-    if finite and not np.isfinite(a).all():
-        bad = np.flatnonzero(~np.isfinite(a).reshape(n, -1).all(1))
-        raise NonFiniteError(f"{name} has NaN/inf at {bad.size} vertices (first: {bad[:5].tolist()}); "
-                             "replace or remove them before calling fmhamil.")
-    return a

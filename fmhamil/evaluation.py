@@ -12,40 +12,13 @@ from scipy.sparse import csgraph
 from scipy.spatial import cKDTree
 
 from .errors import NonFiniteError, OptionError, ShapeError
-from .mesh import TriMesh, connected_components, edges, total_area
+from .data import GroundTruth, as_ground_truth
+from .mesh import TriMesh, connected_components, edges, prepare_mesh, total_area
+from .validate import as_vertex_indices
 
 # %% auto #0
-__all__ = ['NORMALIZATIONS', 'THRESHOLDS', 'as_vertex_indices', 'strip_graph', 'geodesic_distances', 'reference_geodesics',
-           'pair_geodesics', 'geodesic_error', 'accuracy_curve', 'summary']
-
-# %% ../nbs/06_evaluation.ipynb #4451b0c9
-def as_vertex_indices(x, n:int, name:str="indices", length:int|None=None) -> np.ndarray:
-    "`x` as an int64 array (k,) of vertex indices in 0..n-1 (of length `length` if given); ShapeError / NonFiniteError otherwise."
-    try: a = np.asarray(x)
-    except Exception as e:
-        raise ShapeError(f"{name} must be an array of vertex indices, got {type(x).__name__} ({e}).") from None
-    if a.ndim == 0: a = a.reshape(1)
-    if a.ndim == 2 and 1 in a.shape: a = a.reshape(-1)          # a row or column vector read from a text file
-    if a.ndim != 1:
-        raise ShapeError(f"{name} must be 1-dimensional (one vertex index per entry), got shape {a.shape}.")
-    if length is not None and a.shape[0] != length:
-        raise ShapeError(f"{name} has {a.shape[0]} entries but {length} are needed: a point map holds one target "
-                         "vertex per source vertex, so p2p and gt must have the same length (the source's vertex count).")
-    if a.dtype == bool or not (np.issubdtype(a.dtype, np.integer) or np.issubdtype(a.dtype, np.floating)):
-        raise ShapeError(f"{name} must hold integer vertex indices, got dtype {a.dtype}; convert it with .astype(int).")
-    if np.issubdtype(a.dtype, np.floating):
-        if not np.isfinite(a).all():
-            bad = np.flatnonzero(~np.isfinite(a))
-            raise NonFiniteError(f"{name} has NaN/inf at {bad.size} entries (first: {bad[:5].tolist()}); "
-                                 "every entry must be a vertex index: fix the map (a failed nearest-neighbour query?).")
-        if not (a == np.round(a)).all():
-            raise ShapeError(f"{name} holds non-integer values; it must hold vertex indices 0..{n - 1}.")
-    a = a.astype(np.int64)
-    if a.size and (a.min() < 0 or a.max() >= n):
-        lo, hi = int(a.min()), int(a.max())
-        hint = " It looks 1-based (MATLAB): subtract 1." if lo >= 1 and hi == n else ""
-        raise ShapeError(f"{name} holds indices in [{lo}, {hi}] but the mesh has {n} vertices (valid: 0..{n - 1}).{hint}")
-    return a
+__all__ = ['NORMALIZATIONS', 'THRESHOLDS', 'strip_graph', 'geodesic_distances', 'reference_geodesics', 'pair_geodesics',
+           'geodesic_error', 'accuracy_curve', 'summary']
 
 # %% ../nbs/06_evaluation.ipynb #d082d786
 def _edge_faces(F:np.ndarray, n:int):
@@ -481,15 +454,18 @@ def pair_geodesics(mesh:TriMesh, a, b, depth:int=4, info:dict|None=None) -> np.n
 NORMALIZATIONS = ("area", "diameter")
 THRESHOLDS = np.linspace(0, 0.25, 101); THRESHOLDS.flags.writeable = False
 
-def geodesic_error(target_mesh:TriMesh, p2p, gt, normalize:str="area", depth:int=4) -> np.ndarray:
-    "Errors (n_source,): geodesic distance on the target between p2p[i] and gt[i], divided by sqrt(target area) or the geodesic diameter."
+def geodesic_error(target_mesh, p2p, gt, normalize:str="area", depth:int=4) -> np.ndarray:
+    "Errors at the ground truth's rows (one per source vertex for a dense map): geodesic distance on the target between the mapped and the true vertex, divided by sqrt(target area) or the geodesic diameter; `gt` a dense map (n_source,), a pair (source_rows, target_rows) or a GroundTruth."
     if normalize not in NORMALIZATIONS:
         raise OptionError(f"unknown normalize={normalize!r}; use one of {NORMALIZATIONS} ('area': divide by sqrt(area), the usual protocol).")
-    n = target_mesh.n_vertices
-    g = as_vertex_indices(gt, n, "gt")
-    p = as_vertex_indices(p2p, n, "p2p", length=g.size)
-    d = pair_geodesics(target_mesh, p, g, depth)
-    scale = np.sqrt(total_area(target_mesh)) if normalize == "area" else _pair_index(target_mesh, depth).diameter()
+    P = prepare_mesh(target_mesh)                  # distances on the surface the pipeline uses; indices stay the given ones
+    n = P.given.n_vertices
+    p = as_vertex_indices(p2p, n, "p2p")
+    rows = isinstance(gt, (GroundTruth, str)) or (isinstance(gt, (tuple, list)) and len(gt) == 2 and all(np.ndim(x) == 1 for x in gt))
+    g = as_ground_truth(gt, p.size, n) if rows else GroundTruth.from_map(as_vertex_indices(gt, n, "gt", length=p.size), p.size, n)
+    T = P.mesh
+    d = pair_geodesics(T, P.from_given(p[g.source_rows]), P.from_given(g.target_rows), depth)
+    scale = np.sqrt(total_area(T)) if normalize == "area" else _pair_index(T, depth).diameter()
     return d / scale
 
 def _as_errors(errors) -> np.ndarray:

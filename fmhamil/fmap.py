@@ -15,8 +15,8 @@ import scipy.sparse as sp
 from .basis import Basis
 from .descriptor import subsample_descriptors
 from .parallel import both
-from .errors import (ConvergenceError, NonFiniteError, NonManifoldError, OptionError, ShapeError,
-                            as_vertex_array)
+from .errors import ConvergenceError, NonFiniteError, NonManifoldError, OptionError, ShapeError
+from .validate import as_vertex_array
 from .mesh import TriMesh, inconsistent_edges
 
 # %% auto #0

@@ -13,12 +13,13 @@ from pathlib import Path
 
 import numpy as np
 
-from .basis import Basis, hamiltonian_basis, lbo_basis, solve_memory
+from .basis import POTENTIALS, Basis, hamiltonian_basis, lbo_basis, solve_memory
 from .descriptor import DESCRIPTOR_KINDS
 from .descriptor import descriptors as _descriptors
-from .errors import FmhamilError, NonFiniteError, OptionError, ShapeError, as_vertex_array
+from .errors import FmhamilError, NonFiniteError, OptionError, ShapeError
+from .validate import as_vertex_array
 from .fmap import SOLVERS, FMapProblem, solve_gd, solve_lbfgs, solve_rowwise
-from .mesh import TriMesh, vertex_normals
+from .mesh import PreparedMesh, TriMesh, prepare_mesh, vertex_normals
 from .parallel import both
 from .pointmap import fmap_to_p2p, icp_refine, p2p_to_fmap, zoomout
 
@@ -80,7 +81,7 @@ def _jsonable(x):
 
 @dataclass(eq=False)
 class Correspondence:
-    "A map source → target: `p2p` (n_s,) int64 target indices, `C` (k_t, k_s) final functional map, `C_init` before refinement, the bases, `params`, per-stage `timings` (s), `info`."
+    "A map source → target: `p2p` (n_s,) int64 target indices in the numbering of the meshes as given, `C` (k_t, k_s) final functional map and `C_init` before refinement (in the bases of the prepared meshes `source.mesh`, `target.mesh`), the bases, `params`, per-stage `timings` (s), `info`."
     p2p: np.ndarray
     C: np.ndarray
     C_init: np.ndarray
@@ -89,6 +90,8 @@ class Correspondence:
     params: dict = field(default_factory=dict)
     timings: dict = field(default_factory=dict)
     info: dict = field(default_factory=dict)
+    source: PreparedMesh|None = None
+    target: PreparedMesh|None = None
 
     @property
     def total_time(self) -> float: return float(sum(self.timings.values()))
@@ -161,6 +164,8 @@ def _options(protocol:str, overrides:dict) -> dict:
     if isinstance(p["samples"], str) and p["samples"] == "all": p["samples"] = None   # None means "the preset's"
     for key, allowed in (("basis", BASES), ("refine", REFINEMENTS), ("orientation", ORIENTATIONS), ("solver", SOLVERS)):
         if p[key] not in allowed: raise OptionError(f"unknown {key} {p[key]!r}; use one of {allowed}.")
+    if p["basis"] == "hamiltonian" and isinstance(p["potential"], str) and p["potential"] not in POTENTIALS:
+        raise OptionError(f"unknown potential {p['potential']!r}; use one of {POTENTIALS} or pass an array (one value per vertex).")
     if isinstance(p["descriptors"], str) and p["descriptors"] not in DESCRIPTOR_KINDS:
         raise OptionError(f"unknown descriptors {p['descriptors']!r}; use one of {DESCRIPTOR_KINDS} or pass (F_source, F_target) arrays.")
     for key in ("k", "k_final", "k_start", "n_descr", "step"):
@@ -239,25 +244,36 @@ def _refine(C0:np.ndarray, Bs:Basis, Bt:Basis, p:dict, target:TriMesh):
     return C0, T, 0.0, time.perf_counter() - t0
 
 # %% ../nbs/05b_match.ipynb #b8a5e98c
-def match(source:TriMesh, target:TriMesh, protocol:str="default", *, basis:str|None=None, k:int|None=None,
+def match(source, target, protocol:str="default", *, basis:str|None=None, k:int|None=None,
           mu:float|None=None, potential=None, normalize:str|None=None, descriptors=None, n_descr:int|None=None,
           n_keep:int|None=None, alpha:float|None=None, w_dcomm:float|None=None, w_orient:float|None=None,
           solver:str|None=None, refine:str|None=None, k_final:int|None=None, k_start:int|None=None, step:int|None=None,
           orientation:str|None=None,
           samples=None, maxiter:int|None=None, basis_source:Basis|None=None, basis_target:Basis|None=None,
-          cache=None) -> Correspondence:
-    "Correspondence source → target with the `protocol` preset ('default' or 'paper'); any keyword overrides the preset (see PROTOCOLS)."
-    for m, nm in ((source, "source"), (target, "target")):
-        if not isinstance(m, TriMesh):
-            raise ShapeError(f"{nm} must be a fmhamil TriMesh, got {type(m).__name__}; load one with fmhamil.mesh.load_mesh(path).")
+          cache=None, strict:bool=False, progress=None) -> Correspondence:
+    "Correspondence source → target (TriMesh, (V, F) or mesh file path each) with the `protocol` preset ('default' or 'paper'); any keyword overrides the preset (see PROTOCOLS). Meshes are prepared (`prepare_mesh`; `strict` refuses defects instead) and `p2p` indexes the vertices as given; `progress(stage)` is called as each stage starts."
     p = _options(protocol, dict(basis=basis, k=k, mu=mu, potential=potential, normalize=normalize, descriptors=descriptors,
                                 n_descr=n_descr, n_keep=n_keep, alpha=alpha, w_dcomm=w_dcomm, w_orient=w_orient,
                                 solver=solver, refine=refine, k_final=k_final, k_start=k_start, step=step, orientation=orientation,
                                 samples=samples, maxiter=maxiter))
+    Ps, Pt = prepare_mesh(source, strict), prepare_mesh(target, strict)
+    if isinstance(p["descriptors"], (tuple, list)) and not (Ps.same_numbering and Pt.same_numbering):
+        F_s, F_t = p["descriptors"]                       # the user's per-vertex arrays are in the given numbering
+        p["descriptors"] = (as_vertex_array(F_s, Ps.given.n_vertices, "source descriptors")[Ps.kept],
+                            as_vertex_array(F_t, Pt.given.n_vertices, "target descriptors")[Pt.kept])
+    corr = _match_prepared(Ps.mesh, Pt.mesh, p, protocol, basis_source, basis_target, cache, progress or (lambda stage: None))
+    corr.p2p = Pt.to_given(corr.p2p[Ps.index])            # back to the numbering of the meshes as given
+    corr.source, corr.target = Ps, Pt
+    corr.info.update(source_mesh=Ps.info(), target_mesh=Pt.info())
+    return corr
+
+def _match_prepared(source:TriMesh, target:TriMesh, p:dict, protocol:str, basis_source, basis_target, cache, progress) -> Correspondence:
+    "The pipeline on prepared meshes (options `p` resolved): the body of `match`."
     k_fit = p["k"]
     k_need = max(k_fit, p["k_final"]) if p["refine"] == "zoomout" else k_fit
     timings, info = {}, {}
     # 1. bases
+    progress("bases")
     t0 = time.perf_counter()
     user = (basis_source is not None, basis_target is not None)
     if any(user) and not all(user): raise OptionError("pass both basis_source and basis_target, or neither.")
@@ -276,10 +292,12 @@ def match(source:TriMesh, target:TriMesh, protocol:str="default", *, basis:str|N
     Ds, Dt = both(lambda m: lbo_basis(m, k_need, cache=cache), source, target, memory=peak) if need_lbo else (Bs, Bt)
     timings["bases"] = time.perf_counter() - t0
     # 2. descriptors
+    progress("descriptors")
     t0 = time.perf_counter()
     F_s, F_t = _descriptor_pair(p, Ds, Dt, source, target)
     timings["descriptors"] = time.perf_counter() - t0
     # 3. fit (and the mirror candidate)
+    progress("fit")
     t0 = time.perf_counter()
     meshes = (source, target) if p["w_orient"] else (None, None)
     if meshes[0] is not None and (Bs.mesh_key not in (None, source.key) or Bt.mesh_key not in (None, target.key)):
@@ -297,6 +315,7 @@ def match(source:TriMesh, target:TriMesh, protocol:str="default", *, basis:str|N
     info["solver"] = fits[0][1]
     timings["fit"] = time.perf_counter() - t0
     # 4. orientation: a short ZoomOut of each candidate, then keep the orientation-preserving one
+    progress("orientation")
     t0 = time.perf_counter()
     best = 0
     if len(fits) > 1:
@@ -322,6 +341,7 @@ def match(source:TriMesh, target:TriMesh, protocol:str="default", *, basis:str|N
         info.update(orientation_scores=scores, orientation_faces=int(faces.size), chosen=["preserving", "reversing"][best])
     timings["orientation"] = time.perf_counter() - t0
     # 5. refine the chosen map and convert it
+    progress("refine")
     C0 = fits[best][0]
     C, T, t_ref, t_conv = _refine(C0, Bs, Bt, p, target)
     timings["refine"], timings["conversion"] = t_ref, t_conv

@@ -17,7 +17,7 @@ __all__ = ['TriMesh', 'icosphere', 'torus', 'find_data_dir', 'face_areas', 'face
            'boundary_edges', 'boundary_loops', 'area_centroid', 'normalize_unit_area', 'denormalize',
            'degenerate_faces', 'duplicate_vertex_groups', 'unreferenced_vertices', 'nonmanifold_edges',
            'inconsistent_edges', 'MeshReport', 'mesh_report', 'check_mesh', 'CleanReport', 'clean', 'largest_component',
-           'triangulate', 'load_mesh', 'save_mesh']
+           'triangulate', 'load_mesh', 'save_mesh', 'as_mesh', 'validate_mesh', 'PreparedMesh', 'prepare_mesh']
 
 # %% ../nbs/00_mesh.ipynb #45beb6f7
 class TriMesh:
@@ -457,8 +457,8 @@ class CleanReport:
         out = [f"  {a.size} {what} (first: {_first(a)})" for a, what in parts if a.size]
         return "clean:\n" + "\n".join(out) if out else "clean: nothing to repair"
 
-def _coherent_flips(F:np.ndarray, n:int) -> np.ndarray:
-    "Faces to reverse (m,) bool so that every interior edge is walked both ways; raises NonManifoldError if non-orientable."
+def _coherent_flips(F:np.ndarray, n:int, tolerant:bool=False):
+    "Faces to reverse (m,) bool so that every two-face edge is walked both ways; raises NonManifoldError if non-orientable (with `tolerant`, returns (flips, faces of non-orientable pieces, left as they are))."
     m = F.shape[0]
     H, E, inv = _edge_table(F, n)
     cnt = np.bincount(inv, minlength=len(E))
@@ -471,12 +471,15 @@ def _coherent_flips(F:np.ndarray, n:int) -> np.ndarray:
     G = sp.coo_matrix((np.ones(a.size), (a, b)), shape=(2 * m, 2 * m))
     lab = _relabel_by_first(csgraph.connected_components(G, directed=False)[1])
     bad = np.flatnonzero(lab[:m] == lab[m:])
-    if bad.size:
+    if bad.size and not tolerant:
         raise NonManifoldError(f"{bad.size} faces (first: {_first(bad)}) lie on a non-orientable surface (like a Möbius strip): "
                                "no choice of face orientations is consistent, and fmhamil needs an orientable surface.")
     size = np.bincount(lab[:m], minlength=lab.max() + 1)       # faces kept as is if that state is chosen
     keep, flip = lab[:m], lab[m:]
-    return (size[flip] > size[keep]) | ((size[flip] == size[keep]) & (flip < keep))   # ties: the lowest face keeps its orientation
+    out = (size[flip] > size[keep]) | ((size[flip] == size[keep]) & (flip < keep))   # ties: the lowest face keeps its orientation
+    if not tolerant: return out
+    out[lab[:m] == lab[m:]] = False                            # a non-orientable piece: no choice is consistent, keep it
+    return out, bad
 
 def clean(mesh:TriMesh, merge_tol:float=0.0, reorient:bool=True) -> tuple[TriMesh, np.ndarray, CleanReport]:
     "Repair `mesh`: `(new_mesh, old_to_new (n_old,) int64, CleanReport)`; raises NonManifoldError if non-manifold edges remain."
@@ -798,8 +801,8 @@ def _mesh_path(path) -> tuple[Path, str]:
                               f"supported: {', '.join(_READERS)}. Convert the file (e.g. with MeshLab) to one of these.")
     return p, ext
 
-def load_mesh(path, check:bool=True) -> TriMesh:
-    "Read a triangle mesh from .off/.obj/.ply/.stl/.mat, vertices in file order; polygons fan-triangulated (with a warning)."
+def load_mesh(path, strict:bool=False) -> TriMesh:
+    "Read a triangle mesh from .off/.obj/.ply/.stl/.mat as written, vertices in file order; polygons fan-triangulated (with a warning); `strict` refuses any defect (`check_mesh`)."
     p, ext = _mesh_path(path)
     if not p.exists():
         raise MeshFileError(f"mesh file not found: {str(p)!r} (working folder {str(Path.cwd())!r}); check the path and spelling.")
@@ -828,10 +831,10 @@ def load_mesh(path, check:bool=True) -> TriMesh:
                       stacklevel=2)
     try: mesh = TriMesh(V, F, name=p.stem)
     except MeshError as e: raise type(e)(f"{str(p)!r}: {e}") from None
-    if check:
-        try: check_mesh(mesh)
+    if strict:
+        try: check_mesh(mesh, allow_misoriented=False)
         except MeshError as e:
-            raise type(e)(f"{str(p)!r}: {e} (load_mesh(path, check=False) returns the mesh as read, for mesh_report or clean)") from None
+            raise type(e)(f"{str(p)!r}: {e} (without strict=True load_mesh returns the mesh as read, and fmhamil.match repairs it)") from None
     return mesh
 
 # %% ../nbs/00_mesh.ipynb #4c52ce94
@@ -886,3 +889,143 @@ def save_mesh(mesh:TriMesh, path, binary:bool=True) -> Path:
     except OSError as e:
         raise MeshFileError(f"cannot write {str(p)!r}: {e.strerror or e}; check the folder's permissions and free space.") from None
     return p
+
+# %% ../nbs/00_mesh.ipynb #5e1a0c02
+from scipy.spatial import cKDTree
+
+def as_mesh(mesh, name:str|None=None) -> TriMesh:
+    "`mesh` as a TriMesh: a TriMesh as it is, a `(V, F)` pair of arrays, or the path of a mesh file (`load_mesh`)."
+    if isinstance(mesh, TriMesh): return mesh
+    if isinstance(mesh, (str, Path)): return load_mesh(mesh)
+    try: V, F = mesh
+    except (TypeError, ValueError):
+        raise ShapeError(f"a mesh must be a fmhamil TriMesh, a (vertices (n, 3), faces (m, 3)) pair or a mesh file path, "
+                         f"got {type(mesh).__name__}.") from None
+    return TriMesh(V, F, name=name)
+
+def validate_mesh(mesh, name:str="mesh") -> TriMesh:
+    "`as_mesh(mesh)`, refusing what the operators cannot take: vertices in no face (zero mass; `prepare_mesh` drops them)."
+    m = as_mesh(mesh)
+    stray = unreferenced_vertices(m)
+    if stray.size:
+        raise UnreferencedVertexError(f"{name}: {stray.size} vertices belong to no face (first: {_first(stray)}), so they get no mass; "
+                                      "prepare the mesh with fmhamil.prepare_mesh(mesh) (fmhamil.match does it for you).")
+    return m
+
+def _seam_rep(V:np.ndarray, F:np.ndarray, n:int) -> np.ndarray:
+    "Representative (n,) of each vertex: coincident *boundary* vertices merged into the lowest, group by group, only where every edge keeps at most two faces and every merged vertex at most two boundary edges."
+    ar = np.arange(n)
+    rep = _duplicate_rep(V)
+    members = np.flatnonzero(np.bincount(rep, minlength=n)[rep] > 1)
+    if members.size == 0: return ar
+    E, cnt, _ = _edge_use(F, n)
+    on_boundary = np.zeros(n, bool); on_boundary[E[cnt == 1].ravel()] = True
+    refused = np.zeros(n, bool); refused[rep[members[~on_boundary[members]]]] = True   # groups with an interior member
+    while True:
+        sel = members[~refused[rep[members]]]
+        if sel.size == 0: return ar
+        r = ar.copy(); r[sel] = rep[sel]
+        F2 = r[F]
+        bad = np.zeros(n, bool)
+        coll = (F2[:, 0] == F2[:, 1]) | (F2[:, 1] == F2[:, 2]) | (F2[:, 2] == F2[:, 0])   # a face with two corners in one group
+        bad[F2[coll].ravel()] = True
+        E2, cnt2, _ = _edge_use(F2[~coll], n)
+        bad[E2[cnt2 > 2].ravel()] = True
+        bad[np.flatnonzero(np.bincount(E2[cnt2 == 1].ravel(), minlength=n) > 2)] = True   # a bow-tie: two fans at one point
+        bad &= np.isin(ar, r[sel])                            # only merged vertices can be blamed on the merge
+        if not bad.any(): return r
+        refused[bad] = True                                   # r[sel] are group representatives, as rep[...] indexes
+
+@dataclass(eq=False)
+class PreparedMesh:
+    "`mesh` made ready for the pipeline from `given`, with the way back: `kept[j]` the given index of prepared vertex j, `index[i]` the prepared vertex standing in for given vertex i."
+    mesh: TriMesh
+    given: TriMesh
+    kept: np.ndarray
+    index: np.ndarray
+    changes: dict
+    notes: dict
+
+    @property
+    def changed(self) -> bool:
+        "True when the prepared mesh differs from the given one (vertices, numbering or faces)."
+        return self.mesh is not self.given
+
+    @property
+    def same_numbering(self) -> bool:
+        "True when prepared vertex i is given vertex i for all i (faces may differ)."
+        return self.mesh.n_vertices == self.given.n_vertices and not (self.changes.get("merged_vertices") or self.changes.get("dropped_vertices"))
+
+    def to_given(self, j) -> np.ndarray:
+        "Given-mesh indices of prepared vertices `j`."
+        return self.kept[np.asarray(j, np.int64)]
+
+    def from_given(self, i) -> np.ndarray:
+        "Prepared vertices standing in for given vertices `i`."
+        return self.index[np.asarray(i, np.int64)]
+
+    def summary(self) -> str:
+        "One line: what was repaired and what was found and kept."
+        ch, no = self.changes, self.notes
+        words = [("removed_faces", "faces without area removed"), ("duplicate_faces", "repeated faces removed"),
+                 ("merged_vertices", "cut-seam vertices merged"), ("dropped_vertices", "unreferenced vertices dropped (each mapped through its nearest vertex)"),
+                 ("flipped_faces", "faces reoriented")]
+        kept = [("coincident_vertices", "coincident vertices kept apart (merging them would make the surface non-manifold)"),
+                ("nonmanifold_edges", "non-manifold edges kept"), ("nonorientable_faces", "faces on a non-orientable piece left as they are"),
+                ("components", "connected components"), ("boundary_loops", "boundary loops")]
+        parts = [f"{ch[k]} {w}" for k, w in words if ch.get(k)]
+        parts += [f"{no[k]} {w}" for k, w in kept if no.get(k) and not (k == "components" and no[k] == 1)]
+        return f"{self.given.name or 'mesh'}: " + ("; ".join(parts) if parts else "nothing to repair")
+
+    def info(self) -> dict:
+        "What was done and found, as a JSON-able dict (for a Correspondence's info and the CLI's JSON)."
+        return dict(summary=self.summary(), n_given=int(self.given.n_vertices), n_prepared=int(self.mesh.n_vertices),
+                    **{k: int(v) for k, v in self.changes.items()}, **{k: int(v) for k, v in self.notes.items()})
+
+    def __repr__(self): return f"PreparedMesh({self.summary()})"
+
+_PREPARED: dict = {}
+
+def prepare_mesh(mesh, strict:bool=False) -> PreparedMesh:
+    "`mesh` (TriMesh, (V, F) or path) made ready for the pipeline without changing the answer (see above); `strict` refuses any defect instead (`check_mesh`)."
+    given = as_mesh(mesh)
+    n = given.n_vertices
+    if strict:
+        try: r = check_mesh(given, allow_misoriented=False)
+        except MeshError as e: raise type(e)(f"{given.name or 'mesh'}: {e} (without strict=True / --strict fmhamil repairs it itself)") from None
+        ar = np.arange(n)
+        return PreparedMesh(given, given, ar, ar, {}, dict(components=r.n_components, boundary_loops=r.n_boundary_loops))
+    hit = _PREPARED.get(given.key)
+    if hit is not None and hit.given is given: return hit
+    V, F = given.vertices, given.faces
+    alive = np.ones(given.n_faces, bool)
+    deg = _degenerate(V, F); alive[deg] = False
+    dup = np.flatnonzero(alive)[_duplicate_faces(F[alive])]; alive[dup] = False
+    if not alive.any():
+        raise EmptyMeshError(f"{given.name or 'mesh'}: all {given.n_faces} faces have zero area or repeat another face; "
+                             "no surface is left. Check the coordinates.")
+    F1 = F[alive]
+    rep = _seam_rep(V, F1, n)
+    F2 = rep[F1]
+    used = np.zeros(n, bool); used[F2.ravel()] = True
+    kept = np.flatnonzero(used)
+    new_index = np.cumsum(used) - 1
+    index = np.where(used[rep], new_index[rep], -1).astype(np.int64)
+    dropped = np.flatnonzero(index < 0)
+    if dropped.size: index[dropped] = cKDTree(V[kept]).query(V[dropped])[1]
+    F3 = new_index[F2]
+    flips, nonorientable = _coherent_flips(F3, kept.size, tolerant=True)
+    F3[flips] = F3[flips][:, [0, 2, 1]]
+    merged = int((rep != np.arange(n)).sum())
+    changes = dict(removed_faces=int(deg.size), duplicate_faces=int(dup.size), merged_vertices=merged,
+                   dropped_vertices=int(dropped.size), flipped_faces=int(flips.sum()))
+    out = given if not any(changes.values()) else TriMesh(V[kept], F3, name=given.name)
+    E, cnt, _ = _edge_use(out.faces, out.n_vertices)
+    groups = np.bincount(_duplicate_rep(out.vertices), minlength=out.n_vertices)
+    notes = dict(coincident_vertices=int((groups[groups > 1] - 1).sum()), nonmanifold_edges=int((cnt > 2).sum()),
+                 nonorientable_faces=int(nonorientable.size), components=connected_components(out)[0],
+                 boundary_loops=_n_boundary_loops(out))
+    res = PreparedMesh(out, given, kept.astype(np.int64), index, changes, notes)
+    if len(_PREPARED) >= 16: _PREPARED.pop(next(iter(_PREPARED)))
+    _PREPARED[given.key] = res
+    return res

@@ -13,7 +13,7 @@ from scipy.spatial import cKDTree
 
 from .errors import ConvergenceError, NonFiniteError, OptionError, ShapeError
 from .mesh import TriMesh, adjacency_matrix
-from .data import as_p2p
+from .validate import as_p2p
 
 # %% auto #0
 __all__ = ['KNN_METHODS', 'TREE_MAX_DIM', 'CLUSTER_MAX_DIM', 'CLUSTER_MIN_PAIRS', 'CLUSTER_HIGH_DIM_PAIRS', 'CLUSTER_MIN_SHARE',

@@ -19,8 +19,9 @@ from matplotlib.colors import Colormap, Normalize, to_rgba, to_rgba_array
 from matplotlib.figure import Figure
 from scipy.spatial import cKDTree
 
-from .errors import NonFiniteError, OptionError, ShapeError, as_vertex_array
-from .evaluation import _as_errors, accuracy_curve, as_vertex_indices
+from .errors import NonFiniteError, OptionError, ShapeError
+from .evaluation import _as_errors, accuracy_curve
+from .validate import as_vertex_array, as_vertex_indices
 from .mesh import TriMesh
 from .viz import color_limits          # one rule for colour ranges, shared with the 3D views
 

@@ -14,7 +14,8 @@ import pythreejs as p3
 from matplotlib import colormaps
 from matplotlib.colors import Colormap
 
-from .errors import NonFiniteError, OptionError, ShapeError, as_vertex_array
+from .errors import NonFiniteError, OptionError, ShapeError
+from .validate import as_vertex_array
 from .mesh import TriMesh, vertex_normals
 
 # %% auto #0

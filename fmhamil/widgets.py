@@ -12,7 +12,8 @@ import numpy as np
 import ipywidgets as W
 
 from .basis import POTENTIALS, Basis, ReducedHamiltonian, hamiltonian_basis, lbo_basis
-from .errors import OptionError, ShapeError, as_vertex_array
+from .errors import OptionError, ShapeError
+from .validate import as_vertex_array
 from .evaluation import accuracy_curve, geodesic_error
 from .mesh import TriMesh, total_area
 from .report import accuracy_figure, figure_png, fmap_figure, texture_colors, texture_transfer, texture_uv

@@ -19,8 +19,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from fmhamil.batch import (COLUMNS, PairSpec, ResultsFile, Setting, intra_class_pairs, mesh_class, plan_sweep,
-                           read_pair_list, read_results, row_key, settings_grid, sweep)
+from fmhamil.batch import COLUMNS, ResultsFile, Setting, plan_sweep, read_results, row_key, settings_grid, sweep
+from fmhamil.datasets import PairSpec, collection_pairs, intra_class_pairs, mesh_class, read_pair_list
 from fmhamil.cli import main
 from fmhamil.errors import OptionError
 from fmhamil.evaluation import geodesic_error, summary
@@ -52,21 +52,35 @@ def close(a, b):
 # ---- pair lists and settings (no cluster) ----
 
 def test_intra_class_pairs(data_dir):
-    pairs = intra_class_pairs(data_dir)
-    assert sorted(p.name for p in pairs) == sorted(["wolf0->wolf2", "wolf2->wolf0", "david0->david1", "david1->david0",
-                                                     "tr_reg_000->tr_reg_007", "tr_reg_007->tr_reg_000"])
-    assert all(p.gt == "identity" and Path(p.source).is_absolute() and Path(p.source).is_file() for p in pairs)
+    pairs = intra_class_pairs(data_dir / "tosca")
+    assert sorted(p.name for p in pairs) == sorted(["wolf0->wolf2", "wolf2->wolf0", "david0->david1", "david1->david0"])
+    assert all(p.gt == ("auto",) and Path(p.source).is_absolute() and Path(p.source).is_file() for p in pairs)
+    faust = {p.name for p in intra_class_pairs(data_dir / "faust")}       # subjects 0 (000, 007) and 4 (043, 044)
+    assert faust == {"tr_reg_000->tr_reg_007", "tr_reg_007->tr_reg_000", "tr_reg_043->tr_reg_044", "tr_reg_044->tr_reg_043"}
     assert mesh_class("tr_reg_019") == "tr_reg_subject1" and mesh_class("centaur10") == "centaur"
+
+
+def test_remeshed_collections_pair_with_their_rows(data_dir):
+    "FAUST_r: every ordered pair of the 80 shapes corresponds (rows), intra-class = one subject; TOSCA_r: within a class only."
+    allp = collection_pairs(data_dir / "faust_r", "all")
+    assert len(allp) == 80 * 79 and all(Path(p.gt[0]).name == Path(p.source).stem + ".vts" for p in allp)
+    intra = collection_pairs(data_dir / "faust_r", "intra-class")
+    assert len(intra) == 8 * 10 * 9 and all(mesh_class(p.source) == mesh_class(p.target) for p in intra)
+    tr = collection_pairs(data_dir / "tosca_r", "all")
+    assert all(Path(p.source).stem.rstrip("0123456789") == Path(p.target).stem.rstrip("0123456789") for p in tr)
+    assert all(len(p.gt) == 2 and p.gt[1].endswith(Path(p.target).stem + ".vts") for p in tr)
 
 
 def test_read_pair_list(tmp_path):
     (tmp_path / "sub").mkdir()
     f = tmp_path / "pairs.txt"
     f.write_text("# a comment\n\na.off b.off   # trailing comment\n'my c.off' /abs/d.off sub/gt.npy\ne.off f.off identity\n")
+    f.write_text(f.read_text() + "g.off h.off g.vts h.vts\ni.off j.off none\n")
     p = read_pair_list(f)
-    assert [(Path(x.source).name, Path(x.target).name, Path(x.gt).name if x.gt != "identity" else x.gt) for x in p] == \
-        [("a.off", "b.off", "identity"), ("my c.off", "d.off", "gt.npy"), ("e.off", "f.off", "identity")]
-    assert p[0].source == str(tmp_path / "a.off") and p[1].target == "/abs/d.off" and p[1].gt == str(tmp_path / "sub" / "gt.npy")
+    assert [(Path(x.source).name, Path(x.target).name, tuple(Path(g).name for g in x.gt)) for x in p] == \
+        [("a.off", "b.off", ("auto",)), ("my c.off", "d.off", ("gt.npy",)), ("e.off", "f.off", ("identity",)),
+         ("g.off", "h.off", ("g.vts", "h.vts")), ("i.off", "j.off", ())]
+    assert p[0].source == str(tmp_path / "a.off") and p[1].target == "/abs/d.off" and p[1].gt == (str(tmp_path / "sub" / "gt.npy"),)
     assert read_pair_list(f, data_dir="/data")[0].source == "/data/a.off"
     f.write_text("a.off\n")
     with pytest.raises(OptionError, match=r"pairs.txt:1"): read_pair_list(f)
@@ -104,6 +118,25 @@ def test_sweep_equals_match_and_cli(wolf, tmp_path):
     assert rc == 0, e.getvalue()
     cli = json.loads(o.getvalue())
     assert all(close(rows["hamiltonian"][m], cli[m]) for m in METRICS), (rows["hamiltonian"], cli)
+
+
+def test_sweep_on_row_ground_truth_equals_cli(data_dir, tmp_path, client):
+    "A FAUST_r pair with its .vts rows: the sweep row equals `fmhamil match --gt auto` (rows found beside the meshes)."
+    spec = collection_pairs(data_dir / "faust_r", "all")[1]
+    res = sweep([spec], [Setting("lbo")], tmp_path / "r.csv", options=OPTS, client=client)
+    (row,) = res.rows
+    assert row["status"] == "ok" and row["n_rows"] == 5000 and row["gt_used"].startswith("rows ") and len(row["curve"]) == 26
+    rc, out, err = _main("match", spec.source, spec.target, "-o", tmp_path / "m.npz", "--gt", "auto", "--refine", "none", "--json", "--quiet")
+    assert rc == 0, err
+    cli = json.loads(out)
+    assert cli["n_rows"] == 5000 and all(close(row[m], cli[m]) for m in METRICS), (row, cli)
+
+
+def _main(*argv):
+    o, e = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(o), contextlib.redirect_stderr(e):
+        rc = main([str(a) for a in argv])
+    return rc, o.getvalue(), e.getvalue()
 
 
 # ---- resuming ----
@@ -195,8 +228,8 @@ def test_failed_rows_do_not_stop_the_sweep(data_dir, tmp_path, client):
     bad = rows["corrupt->wolf2"]
     assert bad["status"] == "failed" and "MeshFormatError" in bad["error"] and "corrupt.off" in bad["error"] and bad["mean"] is None
     assert rows["wolf0->missing"]["status"] == "failed" and "missing.off" in rows["wolf0->missing"]["error"]
-    gt = rows["wolf0->tr_reg_000"]
-    assert gt["status"] == "failed" and "identity" in gt["error"] and "4344" in gt["error"] and "6890" in gt["error"]
+    gt = rows["wolf0->tr_reg_000"]                                    # two triangulations, no row files: no ground truth
+    assert gt["status"] == "failed" and "no ground truth" in gt["error"] and "not one triangulation" in gt["error"]
     again = sweep(pairs, [Setting("lbo")], tmp_path / "r.csv", options=OPTS, data_dir=data_dir, client=client)
     assert (again.computed, again.skipped) == (0, 4)                       # failed rows are finished: not retried
 

@@ -145,7 +145,7 @@ def test_evaluate_ground_truth_scores_zero(files):
 
 
 def test_evaluate_identity_default(tmp_path):
-    "Without --gt: the identity when the vertex counts match (and it says so); otherwise a message asking for --gt."
+    "Without --gt: the identity when both files are one triangulation (and it says so); otherwise a message asking for --gt."
     S = icosphere(2)
     T = S.copy(vertices=S.vertices * [1.0, 1.2, 0.9])
     save_mesh(S, tmp_path / "s.obj"); save_mesh(T, tmp_path / "t.off")
@@ -153,7 +153,7 @@ def test_evaluate_identity_default(tmp_path):
     np.savetxt(tmp_path / "id.txt", np.arange(n), fmt="%d")
     rc, out, err = call("evaluate", tmp_path / "s.obj", tmp_path / "t.off", tmp_path / "id.txt")
     assert rc == 0, err
-    assert "identity (equal vertex counts, assumed)" in out and "mean error 0.0000" in out
+    assert "identity (one triangulation)" in out and "mean error 0.0000" in out
     rng = np.random.default_rng(0)
     np.save(tmp_path / "rand.npy", rng.integers(0, n, n))
     rc, out, err = call("evaluate", tmp_path / "s.obj", tmp_path / "t.off", tmp_path / "rand.npy", "--json")
@@ -220,16 +220,16 @@ def _bad_inputs(files, d):
         (["match", d / "corrupt.off", T, "-o", d / "x.npz"], "not a valid .off file"),          # unreadable mesh
         (["evaluate", S, d / "mesh.xyz", M], "unknown mesh file extension"),
         (["match", S, T, "--gt", d / "short.txt", "-o", d / "x.npz"], f"but the source has {n_s} vertices"),
-        (["match", S, T, "--gt", d / "range.txt", "-o", d / "x.npz"], "target indices in"),
+        (["match", S, T, "--gt", d / "range.txt", "-o", d / "x.npz"], "cannot tell whether"),
         (["evaluate", S, T, d / "short.txt"], "short.txt"),                                     # map of the wrong length
-        (["evaluate", S, T, d / "range.txt"], f"valid: 0..{n_t - 1}"),                          # map out of range
+        (["evaluate", S, T, d / "range.txt"], f"0-based: 0..{n_t - 1}"),                        # map out of range
         (["evaluate", S, T, d / "onebased.txt"], "1-based"),
-        (["evaluate", S, T, d / "nop2p.npz"], "has no 'p2p' array"),                            # map file without p2p
-        (["evaluate", S, T, d / "junk.npz"], "cannot read a map"),
-        (["evaluate", S, T, d / "words.txt"], "cannot read a map"),
+        (["evaluate", S, T, d / "nop2p.npz"], "none named 'p2p'"),                              # map file without p2p
+        (["evaluate", S, T, d / "junk.npz"], "cannot read map indices"),
+        (["evaluate", S, T, d / "words.txt"], "cannot read map indices"),
         (["evaluate", S, T, d / "nosuch.txt"], "map file not found"),
-        (["evaluate", S, T, M, "--gt", d / "nosuch.txt"], "ground truth file not found"),
-        (["evaluate", S, T, d / "map.mat"], "unknown map file type"),
+        (["evaluate", S, T, M, "--gt", d / "nosuch.txt"], "ground-truth map file not found"),
+        (["evaluate", S, T, d / "map.mat"], "cannot read map indices"),
         (["match", S, T, "-o", d / "x.npz", "-k", "200", "--k-final", "150"], "k_final = 150 is smaller than k = 200"),
         (["match", S, T, "-o", d / "x.npz", "--basis", "hamiltonian", "--potential", "heat", "-k", "5", "--k-final", "5"],
          "unknown potential"),

@@ -223,11 +223,16 @@ def test_load_wolf_and_faust(data_dir):
 
 
 @pytest.mark.slow
-def test_load_david_repairs_orientation(data_dir):
-    with pytest.warns(UserWarning, match="repaired"):
-        P = load_pair("human", data_dir)
-    assert P.source.n_vertices == 52565 and P.gt.shape == (52565,)
-    assert mesh_report(P.source).is_valid and mesh_report(P.target).is_valid
+def test_load_david_as_written_and_prepare_repairs_orientation(data_dir):
+    "load_pair returns the files as written; prepare_mesh (what match calls) reorients david's reversed patch, numbering kept."
+    from fmhamil.mesh import prepare_mesh
+    P = load_pair("human", data_dir)
+    assert P.source.n_vertices == 52565 and P.gt.shape == (52565,) and P.ground_truth.is_map
+    assert len(mesh_report(P.source).inconsistent_edges) == 170                    # as in the file
+    for m in (P.source, P.target):
+        prep = prepare_mesh(m)
+        assert mesh_report(prep.mesh).is_valid and prep.same_numbering and prep.changes["flipped_faces"] == 1612
+        assert np.array_equal(prep.mesh.vertices, m.vertices)
 
 
 def test_load_arbitrary_pair_with_gt_files(data_dir, tmp_path):
@@ -240,7 +245,9 @@ def test_load_arbitrary_pair_with_gt_files(data_dir, tmp_path):
     for f in ("gt.txt", "gt.npy", "gt.npz"):
         assert np.array_equal(load_pair((s, t), gt=tmp_path / f).gt, perm)
     assert np.array_equal(load_pair((s, t), gt=perm).gt, perm)
-    assert load_pair((s, t)).gt is None
+    assert load_pair((s, t), gt=None).gt is None
+    assert np.array_equal(load_pair((s, t)).gt, np.arange(4344))                    # 'auto': one triangulation
+    assert load_pair((s, data_dir / "faust" / "tr_reg_000.off")).ground_truth is None   # 'auto': two triangulations, none
     assert np.array_equal(load_pair((s, t), gt="identity").gt, np.arange(4344))
     with pytest.raises(ShapeError, match="p2p"):
         load_pair((s, t), gt=tmp_path / "bad.npz")

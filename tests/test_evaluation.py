@@ -216,7 +216,7 @@ def test_diameter_normalisation():
 def test_bad_maps_raise_clear_errors(wolf, maps):
     p2p, gt = maps
     n = wolf.n_vertices
-    with pytest.raises(ShapeError, match=f"{n - 1} entries but {n}"): geodesic_error(wolf, p2p[:-1], gt)
+    with pytest.raises(ShapeError, match=f"{n} entries but {n - 1} are needed"): geodesic_error(wolf, p2p[:-1], gt)
     with pytest.raises(ShapeError, match="1-based"): geodesic_error(wolf, p2p + 1, gt + 1)
     with pytest.raises(ShapeError, match=r"\[-1,"): geodesic_error(wolf, np.where(gt == 3, -1, p2p), gt)
     with pytest.raises(ShapeError, match="non-integer"): geodesic_error(wolf, p2p + 0.5, gt)

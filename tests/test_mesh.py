@@ -398,10 +398,10 @@ def test_out_of_range_index_in_file(tmp_path):
     with pytest.raises(FaceIndexError): load_mesh(write(tmp_path / "neg.off", "OFF\n3 1 0\n0 0 0\n1 0 0\n0 1 0\n3 0 -1 2\n"))
 
 
-def test_file_defects_raise_with_check_and_load_without(tmp_path):
+def test_file_defects_load_as_written_and_raise_when_strict(tmp_path):
     p = write(tmp_path / "stray.off", "OFF\n4 1 0\n0 0 0\n1 0 0\n0 1 0\n5 5 5\n3 0 1 2\n")
-    with pytest.raises(UnreferencedVertexError, match="stray.off.*check=False"): load_mesh(p)
-    m = load_mesh(p, check=False)
+    with pytest.raises(UnreferencedVertexError, match="stray.off.*without strict=True"): load_mesh(p, strict=True)
+    m = load_mesh(p)
     assert m.n_vertices == 4 and unreferenced_vertices(m).tolist() == [3]
 
 
@@ -455,14 +455,14 @@ def test_binary_ply_mixed_polygons_and_extra_properties(tmp_path, endian):
         m = load_mesh(write(tmp_path / "mixed.ply", _binary_ply(V, polys, endian)))
     assert np.array_equal(m.vertices, V) and m.faces.tolist() == POLY_TRIS
     # all triangles: the fixed-size fast path
-    m = load_mesh(write(tmp_path / "tris.ply", _binary_ply(V, [[0, 1, 2], [1, 4, 2], [4, 5, 6]], endian)), check=False)
+    m = load_mesh(write(tmp_path / "tris.ply", _binary_ply(V, [[0, 1, 2], [1, 4, 2], [4, 5, 6]], endian)))
     assert m.faces.tolist() == [[0, 1, 2], [1, 4, 2], [4, 5, 6]]
 
 
 def test_off_variants(tmp_path):
     # counts on the header line, colours after vertices and faces, CRLF line ends, comments
     txt = "COFF 4 2 0\r\n# a comment\r\n0 0 0 255 0 0 255\r\n1 0 0 255 0 0 255\r\n0 1 0 1 1 1 1\r\n0 0 1 0 0 0 0\r\n3 0 2 1 0.5 0.5 0.5\r\n3 0 1 3\r\n"
-    m = load_mesh(write(tmp_path / "c.off", txt), check=False)
+    m = load_mesh(write(tmp_path / "c.off", txt))
     assert m.vertices.tolist() == [[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1]] and m.faces.tolist() == [[0, 2, 1], [0, 1, 3]]
 
 
@@ -502,7 +502,7 @@ def test_round_trip_keeps_defects(tmp_path, ext, binary):
     V = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [5, 5, 5], [1, 0, 0], [0.1234567890123456, 0.2, 0.3]])
     F = np.array([[0, 1, 2], [4, 2, 5], [0, 0, 1], [0, 1, 2]])
     m = TriMesh(V, F)
-    back = load_mesh(save_mesh(m, tmp_path / f"d{ext}", binary=binary), check=False)
+    back = load_mesh(save_mesh(m, tmp_path / f"d{ext}", binary=binary))
     assert np.array_equal(back.vertices, V) and np.array_equal(back.faces, F)
 
 
