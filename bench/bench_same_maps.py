@@ -3,7 +3,9 @@
 usage: .venv/bin/python bench/bench_same_maps.py [--pairs wolf,faust,faust_r] [--record FILE | --check FILE]
 
 For each pair, `fmhamil.match(source, target, cache=False)` with the default options; prints the SHA-256 of the point map
-(int64 bytes, source -> target in the files' numbering) and of the final functional map C (float64 bytes). --record writes
+(int64 bytes, source -> target in the files' numbering) and of the final functional map C rounded to 9 decimals (float64
+bytes; the last bits of C vary between runs of the same code, as the two shapes' bases run side by side or one after the
+other depending on the memory free at that moment, which changes BLAS summation orders; the point maps do not). --record writes
 them (with the commit) to FILE; --check compares with FILE and exits 1 on any difference, naming the pair. A refactoring
 that must not change behaviour records before and checks after (bench/same_maps.json holds the record of the last
 behaviour-preserving refactoring; a change that is meant to change the maps records anew, and says so in its note).
@@ -49,7 +51,7 @@ def main(argv=None) -> int:
         t0 = time.perf_counter()
         c = match(s, t, cache=False)
         out[name] = dict(p2p=hashlib.sha256(np.ascontiguousarray(c.p2p, np.int64).tobytes()).hexdigest(),
-                         C=hashlib.sha256(np.ascontiguousarray(c.C, np.float64).tobytes()).hexdigest())
+                         C=hashlib.sha256(np.ascontiguousarray(np.round(c.C, 9) + 0.0, np.float64).tobytes()).hexdigest())
         print(f"{name:8s} p2p {out[name]['p2p'][:16]}  C {out[name]['C'][:16]}  ({time.perf_counter() - t0:.1f} s)", flush=True)
     commit = subprocess.run(["git", "rev-parse", "HEAD"], cwd=ROOT, capture_output=True, text=True).stdout.strip()
     if a.record:
