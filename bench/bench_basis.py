@@ -16,7 +16,8 @@ import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as sla
 
-from fmhamil.basis import LANCZOS_BLOCK, ReducedHamiltonian, eigensolve, hamiltonian_basis, lbo_basis, principal_angles
+from fmhamil.basis import ReducedHamiltonian, hamiltonian_basis, lbo_basis, principal_angles
+from fmhamil.eigen import _LANCZOS_BLOCK, eigensolve
 from fmhamil.mesh import find_data_dir, load_mesh, normalize_unit_area
 from fmhamil.operators import mass, stiffness
 
@@ -61,7 +62,7 @@ def main():
             lr, Xr = out[r][:2]
             print(f"  {r:24s} {w:6.2f} / {c:6.2f}  ({w / min(wall[base]):.2f} / {c / min(cpu[base]):.2f})  residual "
                   f"{residual(W, a, lr, Xr):.1e}  max |eigenvalue - ours| {np.abs(np.sort(lr) - lam).max():.1e}")
-        print(f"  block Lanczos: {info['steps']} steps of {LANCZOS_BLOCK} solves, factor {info['factor_time']:.2f} s")
+        print(f"  block Lanczos: {info['steps']} steps of {_LANCZOS_BLOCK} solves, factor {info['factor_time']:.2f} s")
         t = time.perf_counter(); R = ReducedHamiltonian(M, m=300, cache=False); setup = time.perf_counter() - t
         per = []
         for mu in (100.0, 500.0, 1000.0, 5000.0):

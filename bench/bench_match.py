@@ -8,7 +8,7 @@ import argparse, json, time
 import numpy as np
 from fmhamil.data import load_pair
 from fmhamil.evaluation import geodesic_error, summary
-from fmhamil.match import PROTOCOLS, match
+from fmhamil import PRESETS, match
 
 ap = argparse.ArgumentParser()
 ap.add_argument("--pairs", default="faust,wolf,david")
@@ -18,7 +18,7 @@ ap.add_argument("--orientation", default=None, help="override the preset's orien
 ap.add_argument("--reverse", action="store_true", help="also run each pair target -> source")
 ap.add_argument("--json", default=None)
 a = ap.parse_args()
-print("default preset:", PROTOCOLS["default"])
+print("default preset:", PRESETS["default"].to_dict())
 rows = []
 for name in a.pairs.split(","):
     pair = load_pair(name)

@@ -12,7 +12,7 @@ ground truth; generated once here and handed to the runs as an .npz under --work
 Every (library, setting, pair) runs in a fresh subprocess, so that its peak memory (ru_maxrss of that process: the
 interpreter, the meshes and the run) is its own and no cache is shared. Libraries:
 
-* fmhamil: `fmhamil.match.match(source, target, cache=False)`, the 'default' protocol (printed below). Its stages
+* fmhamil: `fmhamil.match(source, target, cache=False)`, the 'default' protocol (printed below). Its stages
   come from Correspondence.timings; 'operators' is the time to build the unit-area meshes' W and A of both shapes,
   measured once before match (match builds them again inside its bases stage, where the two shapes now run side
   by side, so the eigen-solve times of Basis.info no longer add up to the stage), 'bases' the bases stage less
@@ -88,10 +88,14 @@ def load_input(pair: str, work: Path):
     if pair.startswith("synthetic"):
         with np.load(work / f"{pair}.npz") as z:
             return TriMesh(z["Vs"], z["Fs"]), TriMesh(z["Vt"], z["Ft"]), z["gt"]
+    from fmhamil.mesh import prepare_mesh
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         p = load_pair(pair)
-    return p.source, p.target, p.gt
+    # both libraries get the surface fmhamil computes on (david: its reversed patch reoriented; the numbering is kept)
+    S, T = prepare_mesh(p.source), prepare_mesh(p.target)
+    assert S.same_numbering and T.same_numbering
+    return S.mesh, T.mesh, p.gt
 
 
 def prepare_synthetic(pair: str, work: Path):
@@ -123,10 +127,10 @@ def evaluate(target, p2p, gt, out: dict):
 
 
 def run_fmhamil(source, target, gt) -> dict:
-    from fmhamil.basis import _unit_operators
-    from fmhamil.match import match
+    from fmhamil.basis import unit_operators
+    from fmhamil import match
     t0 = time.perf_counter()
-    for m in (source, target): _unit_operators(m)
+    for m in (source, target): unit_operators(m)
     ops = time.perf_counter() - t0
     t0, c0 = time.perf_counter(), time.process_time()
     corr = match(source, target, cache=False)
@@ -253,7 +257,7 @@ def main(argv=None):
     if args.worker:
         return worker(*args.worker, work, Path(args.out))
 
-    from fmhamil.match import PROTOCOLS
+    from fmhamil import PRESETS
     pairs = [p.strip() for p in args.pairs.split(",") if p.strip()]
     settings = [] if args.skip_pyfm else [s.strip() for s in args.pyfm_settings.split(",") if s.strip()]
     for s in settings:
@@ -264,14 +268,14 @@ def main(argv=None):
     except Exception:
         pyfm_version = None
         if settings: sys.exit("pyFM is not installed: .venv/bin/pip install -e '.[bench]' (or pass --skip-pyfm)")
-    env = dict(git=git_state(), protocol_default=PROTOCOLS["default"], pyfmaps=pyfm_version, python=platform.python_version(),
+    env = dict(git=git_state(), protocol_default=PRESETS["default"].to_dict(), pyfmaps=pyfm_version, python=platform.python_version(),
                numpy=np.__version__, cpus=os.cpu_count(), platform=platform.platform(),
                threads={k: os.environ.get(k) for k in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")})
     print(f"fmhamil {env['git']['commit'][:10]}{' (fmhamil/ modified)' if env['git']['dirty_fmhamil'] else ''}, "
           f"sources {env['git']['fmhamil_sources']}; pyfmaps {pyfm_version}; numpy {np.__version__}; "
           f"{os.cpu_count()} CPUs; threads {env['threads']}")
     print(f"load average at start {os.getloadavg()[0]:.1f} (other jobs share the CPUs: compare ratios within one run)")
-    print(f"fmhamil match.PROTOCOLS['default'] = {PROTOCOLS['default']}")
+    print(f"fmhamil match.PRESETS['default'] = {PRESETS['default']}")
     for s in settings: print(f"pyFM {s}: {PYFM_SETTINGS[s]}")
     t_start = time.perf_counter()
     results, largest_pyfm = [], {}

@@ -27,12 +27,14 @@ PAIRS = {"wolf": ("tosca/wolf0.off", "tosca/wolf2.off"), "faust": ("faust/tr_reg
 
 
 def _match():
-    try:
-        from fmhamil import match
-        if callable(match): return match
-    except ImportError: pass
-    from fmhamil.match import match                      # before the front door existed
-    return match
+    "fmhamil.match (the front door), else the function of the module it lived in before."
+    import importlib
+    import fmhamil
+    if callable(getattr(fmhamil, "match", None)): return fmhamil.match
+    for mod in ("fmhamil.pipeline", "fmhamil.match"):
+        try: return importlib.import_module(mod).match
+        except ImportError: pass
+    raise ImportError("no fmhamil.match")
 
 
 def main(argv=None) -> int:

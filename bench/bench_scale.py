@@ -49,9 +49,8 @@ TARGET_TIME, TARGET_MB = 180.0, 8 * 1024
 
 
 def k_basis() -> int:
-    from fmhamil.match import PROTOCOLS
-    p = PROTOCOLS["default"]
-    return max(p["k"], p["k_final"]) if p["refine"] == "zoomout" else p["k"]
+    from fmhamil import PRESETS
+    return PRESETS["default"].k_basis
 
 
 def load(n: int, work: Path):
@@ -63,7 +62,7 @@ def load(n: int, work: Path):
 def worker_stages(n: int, work: Path) -> dict:
     from fmhamil.basis import lbo_basis
     from fmhamil.evaluation import geodesic_error, summary
-    from fmhamil.match import match
+    from fmhamil import match
     from fmhamil.mesh import normalize_unit_area
     from fmhamil.operators import mass, stiffness
     source, target, gt = load(n, work)
@@ -89,7 +88,7 @@ def worker_stages(n: int, work: Path) -> dict:
 
 def worker_e2e(n: int, work: Path) -> dict:
     from fmhamil.evaluation import geodesic_error, summary
-    from fmhamil.match import match
+    from fmhamil import match
     source, target, gt = load(n, work)
     base = rss_mb()
     t0, c0 = time.perf_counter(), time.process_time()
@@ -146,13 +145,13 @@ def main(argv=None):
         Path(args.out).write_text(json.dumps(res, indent=1, default=float))
         return
 
-    from fmhamil.match import PROTOCOLS
+    from fmhamil import PRESETS
     sizes = [int(s) for s in args.sizes.split(",") if s.strip()]
     g = git_state()
     print(f"fmhamil {g['commit'][:10]}{' (fmhamil/ modified)' if g['dirty_fmhamil'] else ''}, sources {g['fmhamil_sources']}; "
           f"{os.cpu_count()} CPUs; OMP_NUM_THREADS={os.environ.get('OMP_NUM_THREADS', 'unset')}; "
           f"load average at start {os.getloadavg()[0]:.1f}")
-    print(f"fmhamil match.PROTOCOLS['default'] = {PROTOCOLS['default']}  (basis k = {k_basis()})")
+    print(f"fmhamil match.PRESETS['default'] = {PRESETS['default']}  (basis k = {k_basis()})")
     t_start = time.perf_counter()
     rows = []
     print(f"\n{'n':>7} " + " ".join(f"{s[:8]:>8}" for s in STAGES) + f" {'sum':>8} {'mean':>7} {'<=0.1':>6} {'peakMB':>7}")
@@ -201,7 +200,7 @@ def main(argv=None):
                   f"{100 * e2e['accuracy']['at_0.1']:.1f}% within 0.1")
     print(f"\nbench wall time {time.perf_counter() - t_start:.0f} s, load average at end {os.getloadavg()[0]:.1f}")
     if args.json:
-        Path(args.json).write_text(json.dumps(dict(git=g, protocol_default=PROTOCOLS["default"], rows=rows, exponents=exps,
+        Path(args.json).write_text(json.dumps(dict(git=g, protocol_default=PRESETS["default"].to_dict(), rows=rows, exponents=exps,
                                                    e2e=e2e), indent=1, default=float))
         print(f"wrote {args.json}")
 

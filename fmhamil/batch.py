@@ -24,17 +24,18 @@ from .errors import DataNotFoundError, FmhamilError, OptionError, ShapeError
 from .parallel import serial
 
 # %% auto #0
-__all__ = ['KEY_COLUMNS', 'METRICS', 'TIME_COLUMNS', 'CURVE_THRESHOLDS', 'COLUMNS', 'FINISHED', 'Setting', 'settings_grid',
-           'row_key', 'read_results', 'ResultsFile', 'Shape', 'Timed', 'load_shape', 'shape_basis', 'shape_descriptors',
-           'shape_geodesics', 'pair_ground_truth', 'run_pair', 'run_pair_naive', 'Ref', 'Plan', 'plan_sweep',
-           'SweepResult', 'aggregate', 'sweep', 'plot_accuracy_vs_mu']
+__all__ = ['SWEEP_FIXED', 'KEY_COLUMNS', 'METRICS', 'TIME_COLUMNS', 'CURVE_THRESHOLDS', 'COLUMNS', 'FINISHED', 'Setting',
+           'settings_grid', 'row_key', 'read_results', 'ResultsFile', 'Shape', 'Timed', 'load_shape', 'shape_basis',
+           'shape_descriptors', 'shape_geodesics', 'pair_ground_truth', 'run_pair', 'run_pair_naive', 'Ref', 'Plan',
+           'plan_sweep', 'SweepResult', 'aggregate', 'sweep', 'plot_accuracy_vs_mu']
 
 # %% ../nbs/08_batch.ipynb #b853e5b9
 from .datasets import PairSpec, as_pairs
 
 # %% ../nbs/08_batch.ipynb #3abd2151
 from .basis import POTENTIALS
-from .match import BASES, PROTOCOLS, _options
+from .pipeline import MatchOptions, resolve_options
+from .registry import BASES, basis_kind, compute_basis
 
 def _num(x) -> str:
     "A float as the canonical text of the results table ('' for None)."
@@ -42,7 +43,7 @@ def _num(x) -> str:
 
 @dataclass(frozen=True)
 class Setting:
-    "One basis setting of a sweep: `basis` ∈ BASES; `mu` and `potential` for the Hamiltonian basis (`mu` alone for CMM; neither for LBO)."
+    "One basis setting of a sweep: `basis` (a kind of the registry) and the values of its parameters (`mu`, `potential`; None for those it does not read)."
     basis: str
     mu: float|None = None
     potential: str|None = None
@@ -59,34 +60,30 @@ class Setting:
         return kw
 
 def settings_grid(bases=("lbo", "hamiltonian"), mus=(5000.0,), potentials=("gaussian",)) -> list[Setting]:
-    "Every setting of a sweep: LBO once; Hamiltonian for each potential × μ; CMM for each μ."
+    "Every setting of a sweep: each kind once per combination of the parameters it reads (LBO once; Hamiltonian for each potential × μ; CMM for each μ)."
     out = []
     bad = [b for b in bases if b not in BASES]
-    if bad or not bases: raise OptionError(f"unknown basis {bad}; use a subset of {BASES}.")
+    if bad or not bases: raise OptionError(f"unknown basis {bad}; use a subset of {tuple(BASES)}.")
     mus = [float(m) for m in mus]
     if any(not math.isfinite(m) for m in mus): raise OptionError(f"every mu must be a finite number, got {mus}.")
     badp = [p for p in potentials if p not in POTENTIALS]
     if badp: raise OptionError(f"unknown potential {badp}; use a subset of {POTENTIALS}.")
     for b in dict.fromkeys(bases):
-        if b == "lbo": out.append(Setting("lbo"))
-        elif not mus: raise OptionError(f"basis {b!r} needs at least one mu.")
-        elif b == "hamiltonian":
-            if not potentials: raise OptionError("the Hamiltonian basis needs at least one potential.")
-            out += [Setting(b, m, p) for p in dict.fromkeys(potentials) for m in dict.fromkeys(mus)]
-        else: out += [Setting(b, m) for m in dict.fromkeys(mus)]
+        par = basis_kind(b).parameters
+        if "mu" in par and not mus: raise OptionError(f"basis {b!r} needs at least one mu.")
+        if "potential" in par and not potentials: raise OptionError(f"basis {b!r} needs at least one potential.")
+        ms = list(dict.fromkeys(mus)) if "mu" in par else [None]
+        ps = list(dict.fromkeys(potentials)) if "potential" in par else [None]
+        out += [Setting(b, m, p) for p in ps for m in ms]
     return out
 
-def _resolve(protocol:str, options:dict, setting:Setting) -> dict:
-    "The full option dict of `match` for one setting (validated as `match` validates it)."
-    fixed = {"basis", "mu", "potential", "descriptors", "basis_source", "basis_target", "cache"} & set(options)
-    if fixed: raise OptionError(f"options {sorted(fixed)} are set by the sweep itself (settings, shared bases); leave them out.")
-    unknown = set(options) - set(PROTOCOLS["default"])
-    if unknown: raise OptionError(f"unknown options {sorted(unknown)}; use keys of fmhamil.match.PROTOCOLS.")
-    return _options(protocol, {**options, **setting.match_kwargs()})
+SWEEP_FIXED = ("basis", "mu", "potential")     # set by each row's Setting, not by the sweep's options
 
-def _k_need(p:dict) -> int:
-    "Functions each basis needs under options `p` (as `match` computes it)."
-    return max(p["k"], p["k_final"]) if p["refine"] == "zoomout" else p["k"]
+def _resolve(protocol:str, options:dict, setting:Setting) -> MatchOptions:
+    "The options of `match` for one setting (validated as `match` validates them)."
+    fixed = set(SWEEP_FIXED) & set(options)
+    if fixed: raise OptionError(f"options {sorted(fixed)} are set by the sweep's settings; leave them out of the options.")
+    return resolve_options(protocol, **{**options, **setting.match_kwargs()})
 
 # %% ../nbs/08_batch.ipynb #d44a989c
 KEY_COLUMNS = ("source", "target", "gt", "basis", "mu", "potential", "protocol", "options")
@@ -209,10 +206,9 @@ def load_shape(path:str) -> Shape:
     return Shape(str(path), prepared, time.perf_counter() - t0)
 
 def shape_basis(shape:Shape, kind:str, k:int, mu:float|None, potential, normalize:str, cache=False) -> Timed:
-    "Task: the basis `kind` of `k` functions on one shape (`compute_basis` of the match chapter)."
-    from fmhamil.match import compute_basis
+    "Task: the basis `kind` of `k` functions on one shape (`fmhamil.registry.compute_basis`)."
     t0 = time.perf_counter()
-    try: B = compute_basis(shape.mesh, kind, k, 5000.0 if mu is None else mu, potential or "gaussian", normalize, cache)
+    try: B = compute_basis(shape.mesh, kind, k, mu, potential, normalize, cache)
     except FmhamilError as e: raise _tagged(e, f"{kind} basis of {Path(shape.path).name}") from None
     return Timed(B, time.perf_counter() - t0)
 
@@ -225,17 +221,11 @@ def shape_descriptors(lbo:Timed, kind:str, n:int, n_keep:int|None) -> Timed:
 
 def shape_geodesics(shape:Shape, depth:int=4) -> Timed:
     "Task: the geodesic index of a target (strip graph, global landmark fields) that `geodesic_error` reuses."
-    from fmhamil.evaluation import _PairIndex
+    from fmhamil.evaluation import geodesic_index
     t0 = time.perf_counter()
-    idx = _PairIndex(shape.mesh, depth)
+    idx = geodesic_index(shape.mesh, depth)
     idx.global_fields()
     return Timed(idx, time.perf_counter() - t0)
-
-def _use_geodesics(mesh:TriMesh, idx, depth:int=4) -> None:
-    "Put a precomputed geodesic index into the evaluation's caches, so that `geodesic_error(mesh, ...)` uses it."
-    from fmhamil import evaluation as ev
-    ev._cached(ev._INDEX, (mesh.key, int(depth)), lambda: idx, 2)
-    ev._cached(ev._GRAPHS, (mesh.key, int(depth)), lambda: idx.G, 4)
 
 # %% ../nbs/08_batch.ipynb #7d5c2916
 def pair_ground_truth(spec:PairSpec, src:Shape, tgt:Shape):
@@ -263,7 +253,7 @@ def _worker() -> str|None:
 
 def _match_and_evaluate(row:dict, src:Shape, tgt:Shape, spec, setting, protocol, options, **given) -> None:
     from fmhamil.evaluation import accuracy_curve, geodesic_error, summary
-    from fmhamil.match import match
+    from fmhamil.pipeline import match
     gt = pair_ground_truth(spec, src, tgt)
     with serial():   # a sweep fills the cores with tasks already: no side-by-side threads inside one
         corr = match(src.mesh, tgt.mesh, protocol, **options, **setting.match_kwargs(), **given)
@@ -285,7 +275,8 @@ def run_pair(spec:PairSpec, setting:Setting, protocol:str, options:dict, src:Sha
     row.update(n_source=src.n_file, n_target=tgt.n_file, time_load=src.seconds + tgt.seconds,
                time_basis=Bs.seconds + Bt.seconds + lbo, time_descriptors=Fs.seconds + Ft.seconds, time_geodesics=geo.seconds)
     try:
-        _use_geodesics(tgt.mesh, geo.value)
+        from fmhamil.evaluation import use_geodesic_index
+        use_geodesic_index(geo.value)
         _match_and_evaluate(row, src, tgt, spec, setting, protocol, options, basis_source=Bs.value, basis_target=Bt.value,
                             descriptors=(Fs.value, Ft.value), cache=False)
         row["status"] = "ok"
@@ -346,19 +337,19 @@ def plan_sweep(pairs:list[PairSpec], settings:list[Setting], protocol:str="defau
             if not reuse:
                 add(pk, run_pair_naive, spec, s, protocol, options, cache); continue
             p = resolved[s]
-            k = _k_need(p)
+            k = p.k_basis
             refs = {}
             for role, path in (("s", spec.source), ("t", spec.target)):
                 stem, tok = Path(path).stem, _token(run, path)
                 shape = add(f"load-{stem}-{tok}", load_shape, path)
-                lbo = add(f"basis-{stem}-lbo{k}-{tok}", shape_basis, shape, "lbo", k, None, None, p["normalize"], cache)
+                lbo = add(f"basis-{stem}-lbo{k}-{tok}", shape_basis, shape, "lbo", k, None, None, None, cache)
                 if s.basis == "lbo": B = lbo
                 else:
-                    bp = dict(kind=s.basis, k=k, mu=p["mu"], potential=p["potential"] if s.basis == "hamiltonian" else None,
-                              normalize=p["normalize"])
+                    st = p.basis_settings                 # the parameters this kind reads, resolved
+                    bp = dict(kind=s.basis, k=k, mu=st.get("mu"), potential=st.get("potential"), normalize=st.get("normalize"))
                     B = add(f"basis-{stem}-{s.key}-k{k}-{_token(run, path, bp)}", shape_basis, shape, *bp.values(), cache)
-                F = add(f"descriptors-{stem}-{p['descriptors']}{p['n_descr']}-{_token(run, path, k, p['descriptors'], p['n_descr'], p['n_keep'])}",
-                        shape_descriptors, lbo, p["descriptors"], p["n_descr"], p["n_keep"])
+                F = add(f"descriptors-{stem}-{p.descriptors}{p.n_descr}-{_token(run, path, k, p.descriptors, p.n_descr, p.n_keep)}",
+                        shape_descriptors, lbo, p.descriptors, p.n_descr, p.n_keep)
                 refs[role] = (shape, B, F, lbo)
             geo = add(f"geodesics-{Path(spec.target).stem}-{_token(run, spec.target)}", shape_geodesics, refs["t"][0])
             (src, Bs, Fs, Ls), (tgt, Bt, Ft, Lt) = refs["s"], refs["t"]

@@ -6,6 +6,7 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import sys
 import time
@@ -19,7 +20,7 @@ from .errors import ConvergenceError, DataNotFoundError, FmhamilError, OptionErr
 # %% auto #0
 __all__ = ['NORMALIZATION', 'DEMO_LABELS', 'progress', 'say', 'StageProgress', 'read_map', 'write_map_txt', 'cmd_info',
            'cmd_basis', 'cmd_match', 'cmd_evaluate', 'cmd_table1', 'cmd_sweep', 'cmd_benchmark', 'cmd_demo',
-           'build_parser', 'main']
+           'add_match_options', 'match_overrides', 'build_parser', 'main']
 
 # %% ../nbs/09_cli.ipynb #45053f1d
 def progress(iterable=None, total:int|None=None, desc:str="", quiet:bool=False):
@@ -130,12 +131,16 @@ def cmd_info(args) -> dict:
 
 def cmd_basis(args) -> dict:
     from fmhamil.mesh import load_mesh, prepare_mesh
-    from fmhamil.basis import hamiltonian_basis, lbo_basis
+    from fmhamil.basis import hamiltonian_basis
+    from fmhamil.registry import basis_kind, compute_basis
     P = prepare_mesh(load_mesh(args.mesh, strict=args.strict), args.strict)
+    cache = None if args.cache else False
     t = time.perf_counter()
-    if args.basis == "lbo": B = lbo_basis(P.mesh, args.k, cache=None if args.cache else False)
-    else: B = hamiltonian_basis(P.mesh, args.k, args.mu, potential=args.potential, smooth=args.smooth,
-                                normalize=args.normalize, cache=None if args.cache else False)
+    if args.smooth and args.basis != "hamiltonian": raise OptionError("--smooth smooths the Hamiltonian's potential; use it with --basis hamiltonian.")
+    if args.basis == "hamiltonian" and args.smooth:
+        s = basis_kind("hamiltonian").settings(mu=args.mu, potential=args.potential, normalize=args.normalize)
+        B = hamiltonian_basis(P.mesh, args.k, s["mu"], potential=s["potential"], smooth=args.smooth, normalize=s["normalize"], cache=cache)
+    else: B = compute_basis(P.mesh, args.basis, args.k, args.mu, args.potential, args.normalize, cache)
     el = time.perf_counter() - t
     # rows in the file's numbering: a merged or dropped vertex repeats its stand-in's row with zero mass, so Φᵀ A Φ = I still
     own = P.kept[P.index] == np.arange(P.given.n_vertices)
@@ -176,18 +181,13 @@ def _prepared_lines(*prepared) -> list[str]:
 def cmd_match(args) -> dict:
     "Correspondence SRC -> TGT saved to OUT.npz (and --txt); with --gt, its error summary."
     from fmhamil.evaluation import geodesic_error, summary
-    from fmhamil.match import match
+    from fmhamil.pipeline import match
     S, T = _load_pair_files(args)
     gt = _ground_truth(args, S, T)                    # before the long run: a bad file fails at once
-    mu = args.mu
-    if mu is None and args.basis == "cmm":
-        from fmhamil.cmm import MU_DEFAULT
-        mu = MU_DEFAULT
     bar = StageProgress(f"fmhamil match {S.name} -> {T.name}", total=None, quiet=args.quiet)
     t0 = time.perf_counter()
     try:
-        corr = match(S, T, args.protocol, basis=args.basis, k=args.k, k_final=args.k_final, mu=mu, potential=args.potential,
-                     refine=args.refine, cache=None if args.cache else False, strict=args.strict, progress=bar)
+        corr = match(S, T, args.protocol, cache=None if args.cache else False, strict=args.strict, progress=bar, **match_overrides(args))
     finally: bar.close()
     out = dict(source=args.source, target=args.target, n_source=S.n_vertices, n_target=T.n_vertices, protocol=args.protocol,
                basis=corr.params["basis"], k=corr.params["k"], k_final=corr.params["k_final"], refine=corr.params["refine"],
@@ -227,7 +227,7 @@ def cmd_evaluate(args) -> dict:
 
 # %% ../nbs/09_cli.ipynb #ba85c746
 def cmd_table1(args) -> dict:
-    from fmhamil.table1 import TABLE_BASES, TABLE_PROTOCOLS, table1
+    from fmhamil.paper import TABLE_BASES, TABLE_PROTOCOLS, table1
     pairs = [s.strip() for s in args.pairs.split(",") if s.strip()]
     protocols = [s.strip() for s in args.protocols.split(",") if s.strip()]
     bases = [b for b in TABLE_BASES if not (args.skip_cmm and b == "cmm")]
@@ -255,14 +255,14 @@ def _csv_list(s:str, what:str) -> list[str]:
 
 def cmd_sweep(args) -> dict:
     "Sweep pairs x settings on Dask into the CSV --out (resumable); prints a per-setting summary."
-    from fmhamil.batch import settings_grid, sweep
+    from fmhamil.batch import SWEEP_FIXED, settings_grid, sweep
     try: mus = [float(m) for m in _csv_list(args.mu, "mu")]
     except ValueError: raise OptionError(f"--mu must be comma-separated numbers, got {args.mu!r}.") from None
     settings = settings_grid(_csv_list(args.basis, "basis"), mus, _csv_list(args.potential, "potential"))
     pairs = _sweep_pairs(args)
     bar = StageProgress("fmhamil sweep", quiet=args.quiet)
     try:
-        res = sweep(pairs, settings, args.out, args.protocol, dict(k=args.k, k_final=args.k_final, refine=args.refine),
+        res = sweep(pairs, settings, args.out, args.protocol, match_overrides(args, exclude=SWEEP_FIXED),
                     data_dir=args.data, scheduler=args.scheduler, n_workers=args.workers, threads_per_worker=args.threads,
                     resume=not args.restart, reuse=not args.naive, cache=None if args.cache else False,
                     progress=lambda done, total: bar(f"{done}/{total} rows", done, force=done == total))
@@ -272,7 +272,7 @@ def cmd_sweep(args) -> dict:
 
 def cmd_benchmark(args) -> dict:
     "The field's table on a collection: seeded pairs of a split, mean x100 and accuracies per pair and in total, published figures beside."
-    from fmhamil.batch import settings_grid
+    from fmhamil.batch import SWEEP_FIXED, settings_grid
     from fmhamil.benchmark import benchmark
     try: mus = [float(m) for m in _csv_list(args.mu, "mu")]
     except ValueError: raise OptionError(f"--mu must be comma-separated numbers, got {args.mu!r}.") from None
@@ -282,7 +282,7 @@ def cmd_benchmark(args) -> dict:
     bar = StageProgress(f"fmhamil benchmark {args.collection}", quiet=args.quiet)
     try:
         res = benchmark(args.collection, args.split, n, args.seed, inter, args.out, settings, args.protocol,
-                        dict(k=args.k, k_final=args.k_final, refine=args.refine), data_dir=args.data, scheduler=args.scheduler,
+                        match_overrides(args, exclude=SWEEP_FIXED), data_dir=args.data, scheduler=args.scheduler,
                         n_workers=args.workers, resume=not args.restart,
                         progress=lambda done, total: bar(f"{done}/{total} pairs", done, force=done == total))
     finally: bar.close()
@@ -336,7 +336,7 @@ def cmd_demo(args) -> dict:
     "Synthetic pair -> LBO and Hamiltonian correspondences -> normalised geodesic errors, table, JSON, maps, figures, HTML."
     from fmhamil.data import synthetic_pair
     from fmhamil.evaluation import accuracy_curve, geodesic_error, summary
-    from fmhamil.match import match
+    from fmhamil.pipeline import match
     t_start = time.perf_counter()
     out_dir = Path(args.out); out_dir.mkdir(parents=True, exist_ok=True)
     bar = progress(total=4, desc="demo", quiet=args.quiet)
@@ -386,6 +386,51 @@ def _positive_int(s:str) -> int:
     if v < 1: raise argparse.ArgumentTypeError(f"{v} must be >= 1")
     return v
 
+def _count_or_all(s:str):
+    return "all" if str(s).lower() == "all" else _positive_int(s)
+
+def _weight(s:str) -> float:
+    try: v = float(s)
+    except ValueError: raise argparse.ArgumentTypeError(f"{s!r} is not a number") from None
+    if not (np.isfinite(v) and v >= 0): raise argparse.ArgumentTypeError(f"{v} must be a finite number >= 0")
+    return v
+
+_OPTION_TYPES = {"count": _positive_int, "number": float, "weight": _weight, "count_or_all": _count_or_all, None: str}
+
+def _show(v) -> str:
+    return "all" if v is None else f"{v:g}" if isinstance(v, float) else str(v)
+
+def add_match_options(parser, exclude=()) -> None:
+    "One flag per field of MatchOptions (help, choices and type from the field; left out: the --protocol preset's value, shown in the help)."
+    from fmhamil.pipeline import PRESETS, MatchOptions, option_choices
+    for f in dataclasses.fields(MatchOptions):
+        if f.name in exclude: continue
+        md = f.metadata
+        presets = ", ".join(f"{name} {_show(getattr(o, f.name)) if getattr(o, f.name) is not None or f.name != 'mu' else 'kind default'}"
+                            for name, o in PRESETS.items())
+        kw = dict(default=None, dest=f.name, help=f"{md['help']} (preset: {presets})")
+        if option_choices(f) is not None: kw["choices"] = option_choices(f)
+        else: kw.update(type=_OPTION_TYPES[md["kind"]], metavar=f.name.upper())
+        parser.add_argument(*(["-k"] if f.name == "k" else []), "--" + f.name.replace("_", "-"), **kw)
+
+def match_overrides(args, exclude=()) -> dict:
+    "The MatchOptions fields given on the command line (None: the preset's value)."
+    from fmhamil.pipeline import MatchOptions
+    return {f.name: getattr(args, f.name, None) for f in dataclasses.fields(MatchOptions) if f.name not in exclude}
+
+def _protocol(parser) -> None:
+    from fmhamil.pipeline import PRESETS
+    parser.add_argument("--protocol", choices=tuple(PRESETS), default="default",
+                        help="the preset the options start from: default (our best pipeline) or paper (the paper's Table 1 protocol)")
+
+def _setting_lists(parser, bases:str) -> None:
+    "--basis / --mu / --potential of a sweep: comma-separated lists, one row per combination a kind reads."
+    from fmhamil.basis import POTENTIALS
+    from fmhamil.registry import BASES, HAMILTONIAN_MU
+    parser.add_argument("--basis", default=bases, help=f"comma-separated kinds of the basis registry, of {','.join(BASES)} (default {bases})")
+    parser.add_argument("--mu", default=_show(HAMILTONIAN_MU), help=f"comma-separated weights of the potential, e.g. 0,10,100,1000 (default {_show(HAMILTONIAN_MU)})")
+    parser.add_argument("--potential", default="gaussian", help=f"comma-separated potentials, of {','.join(POTENTIALS)} (default gaussian)")
+
 def _strict(parser) -> None:
     parser.add_argument("--strict", action="store_true", help="refuse meshes with any defect instead of repairing them safely")
 
@@ -396,6 +441,9 @@ def _gt_options(parser, what:str) -> None:
                         help="index base of ground-truth text files (default auto: .vts 1-based; a map holding 0 is 0-based, one holding n 1-based)")
 
 def build_parser() -> argparse.ArgumentParser:
+    from fmhamil.basis import NORMALIZATIONS, POTENTIALS
+    from fmhamil.batch import SWEEP_FIXED
+    from fmhamil.registry import BASES, HAMILTONIAN_MU
     p = argparse.ArgumentParser(prog="fmhamil", description="Detail-preserving shape correspondence with Hamiltonian functional maps.",
                                 epilog="exit codes: 0 ok, 2 bad input, 3 solver failure, 130 interrupted")
     _common(p, top=True)
@@ -408,29 +456,23 @@ def build_parser() -> argparse.ArgumentParser:
     i.set_defaults(func=cmd_info)
     b = sub.add_parser("basis", help="compute a Laplace-Beltrami or Hamiltonian basis and save it (.npz)")
     b.add_argument("mesh"); b.add_argument("-o", "--out", required=True)
-    b.add_argument("--basis", choices=["lbo", "hamiltonian"], default="lbo")
-    b.add_argument("-k", type=_positive_int, default=100)
-    b.add_argument("--mu", type=float, default=5000.0)
-    b.add_argument("--potential", default="gaussian")
-    b.add_argument("--smooth", type=float, default=0.0)
-    b.add_argument("--normalize", default="minmax")
+    b.add_argument("--basis", choices=tuple(BASES), default="lbo", help="a kind of the basis registry (default lbo)")
+    b.add_argument("-k", type=_positive_int, default=100, help="number of functions (default 100)")
+    b.add_argument("--mu", type=float, default=None, help="weight of the potential (default: the kind's, Hamiltonian 5000, CMM 1000)")
+    b.add_argument("--potential", choices=POTENTIALS, default=None, help="potential of the Hamiltonian basis (default gaussian)")
+    b.add_argument("--smooth", type=float, default=0.0, help="heat-smoothing time of the Hamiltonian's potential (default 0)")
+    b.add_argument("--normalize", choices=NORMALIZATIONS, default=None, help="normalisation of the potential (default minmax)")
     b.add_argument("--cache", action="store_true", help="use the on-disk basis cache")
     _strict(b)
     b.set_defaults(func=cmd_basis)
     m = sub.add_parser("match", help="correspondence SRC -> TGT, saved as .npz (key p2p) [and .txt]; --gt adds its error summary",
-                       description="Options left out take the --protocol preset (see fmhamil.match.PROTOCOLS).")
+                       description="Options left out take the --protocol preset (fmhamil.PRESETS, MatchOptions).")
     m.add_argument("source", help="source mesh (.off .obj .ply .stl .mat)"); m.add_argument("target", help="target mesh")
     m.add_argument("-o", "--out", required=True, help="output .npz: p2p (source -> target), C, C_init, params, timings, info, summary")
     m.add_argument("--txt", help="also write the map as text, one target index per line")
     _gt_options(m, "adds the error summary at its rows")
-    m.add_argument("--protocol", choices=["default", "paper"], default="default",
-                   help="default: our best pipeline; paper: the paper's Table 1 protocol (k=100, GD, ICP)")
-    m.add_argument("--basis", choices=["lbo", "hamiltonian", "cmm"], default=None, help="preset: lbo")
-    m.add_argument("--mu", type=float, default=None, help="Hamiltonian potential weight (preset 5000, min-max normalised) or CMM sparsity (default 1000)")
-    m.add_argument("--potential", default=None, help="Hamiltonian potential: gaussian (preset), abs_gaussian, mean, abs_mean")
-    m.add_argument("-k", type=_positive_int, default=None, help="functions in the fit (preset: default 50, paper 100)")
-    m.add_argument("--k-final", type=_positive_int, default=None, help="functions after ZoomOut (preset 100)")
-    m.add_argument("--refine", choices=["icp", "zoomout", "none"], default=None, help="preset: default zoomout, paper icp")
+    _protocol(m)
+    add_match_options(m)
     m.add_argument("--cache", action="store_true", help="use the on-disk basis cache")
     _strict(m)
     m.set_defaults(func=cmd_match)
@@ -462,13 +504,9 @@ def build_parser() -> argparse.ArgumentParser:
                    "identity of one triangulation; default), identity, or none")
     w.add_argument("--gt-base", choices=["auto", "0", "1"], default="auto", help="index base of the ground-truth files (default auto)")
     w.add_argument("--data", default=None, help="data folder (default: ../shared/data or $FMHAMIL_DATA); relative paths of a pair file are read from it")
-    w.add_argument("--basis", default="lbo,hamiltonian", help="comma-separated subset of lbo,hamiltonian,cmm (default lbo,hamiltonian)")
-    w.add_argument("--mu", default="5000", help="comma-separated weights of the potential, e.g. 0,10,100,1000 (default 5000)")
-    w.add_argument("--potential", default="gaussian", help="comma-separated: gaussian, abs_gaussian, mean, abs_mean (default gaussian)")
-    w.add_argument("--protocol", choices=["default", "paper"], default="default")
-    w.add_argument("-k", type=_positive_int, default=None, help="functions in the fit (preset: default 50, paper 100)")
-    w.add_argument("--k-final", type=_positive_int, default=None, help="functions after ZoomOut (preset 150)")
-    w.add_argument("--refine", choices=["icp", "zoomout", "none"], default=None, help="preset: default zoomout, paper icp")
+    _setting_lists(w, "lbo,hamiltonian")
+    _protocol(w)
+    add_match_options(w, exclude=SWEEP_FIXED)
     w.add_argument("--out", required=True, help="results CSV, one row per pair x setting (appended as rows finish)")
     w.add_argument("--scheduler", default=None, metavar="ADDRESS", help="run on this Dask scheduler (e.g. tcp://host:8786) instead of a local cluster")
     w.add_argument("--workers", type=_positive_int, default=2, help="local cluster: worker processes (default 2)")
@@ -489,13 +527,9 @@ def build_parser() -> argparse.ArgumentParser:
     k.add_argument("--inter", default="0.5", help="fraction of pairs between different subjects (default 0.5; 'none': any pair)")
     k.add_argument("--data", default=None, help="data folder (default: ../shared/data or $FMHAMIL_DATA)")
     k.add_argument("--out", default="fmhamil_benchmark", help="folder for results.csv, benchmark.json, accuracy.png")
-    k.add_argument("--basis", default="lbo", help="comma-separated subset of lbo,hamiltonian,cmm (default lbo)")
-    k.add_argument("--mu", default="5000", help="comma-separated weights of the potential (Hamiltonian, CMM)")
-    k.add_argument("--potential", default="gaussian", help="comma-separated potentials of the Hamiltonian basis")
-    k.add_argument("--protocol", choices=["default", "paper"], default="default")
-    k.add_argument("-k", type=_positive_int, default=None, help="functions in the fit (preset)")
-    k.add_argument("--k-final", type=_positive_int, default=None, help="functions after ZoomOut (preset)")
-    k.add_argument("--refine", choices=["icp", "zoomout", "none"], default=None, help="refinement (preset)")
+    _setting_lists(k, "lbo")
+    _protocol(k)
+    add_match_options(k, exclude=SWEEP_FIXED)
     k.add_argument("--scheduler", default=None, metavar="ADDRESS", help="run on this Dask scheduler instead of a local cluster")
     k.add_argument("--workers", type=_positive_int, default=2, help="local cluster: worker processes (default 2)")
     k.add_argument("--restart", action="store_true", help="recompute every pair instead of resuming --out/results.csv")

@@ -11,8 +11,8 @@ from scipy.sparse.linalg import splu
 
 from .errors import OptionError
 from .validate import as_vertex_array
-from .mesh import TriMesh, vertex_normals
-from .operators import _require_positive, mass, stiffness
+from .mesh import TriMesh, edge_key, takes_mesh, vertex_normals
+from .operators import require_positive_mass, mass, stiffness
 
 # %% auto #0
 __all__ = ['boundary_vertex_mask', 'corner_angles', 'angle_defect', 'gaussian_curvature', 'mean_curvature', 'heat_smooth']
@@ -21,8 +21,9 @@ __all__ = ['boundary_vertex_mask', 'corner_angles', 'angle_defect', 'gaussian_cu
 def _edge_keys(F:np.ndarray, n:int) -> np.ndarray:
     "(3m,) one integer per face edge, min·n + max, so that the two faces of an edge give the same key."
     E = F[:, [[0, 1], [1, 2], [2, 0]]].reshape(-1, 2)
-    return np.minimum(E[:, 0], E[:, 1]) * n + np.maximum(E[:, 0], E[:, 1])
+    return edge_key(E[:, 0], E[:, 1], n)
 
+@takes_mesh
 def boundary_vertex_mask(mesh:TriMesh) -> np.ndarray:
     "(n,) bool: True at vertices on a boundary edge (an edge used by exactly one face)."
     n = mesh.n_vertices
@@ -31,29 +32,34 @@ def boundary_vertex_mask(mesh:TriMesh) -> np.ndarray:
     mask = np.zeros(n, bool); mask[b // n] = True; mask[b % n] = True
     return mask
 
+@takes_mesh
 def corner_angles(mesh:TriMesh) -> np.ndarray:
     "(m, 3) interior angle (radians) of each face at each of its corners."
     X = mesh.vertices[mesh.faces]
     u, v = X[:, [1, 2, 0]] - X, X[:, [2, 0, 1]] - X     # the two edges leaving each corner
     return np.arctan2(np.linalg.norm(np.cross(u, v), axis=-1), np.einsum("mcx,mcx->mc", u, v))
 
+@takes_mesh
 def angle_defect(mesh:TriMesh) -> np.ndarray:
     "(n,) integrated Gaussian curvature: 2π − Σθ at interior vertices, π − Σθ at boundary vertices (Σ = 2πχ exactly)."
     total = np.bincount(mesh.faces.ravel(), weights=corner_angles(mesh).ravel(), minlength=mesh.n_vertices)
     return np.where(boundary_vertex_mask(mesh), np.pi, 2 * np.pi) - total
 
+@takes_mesh
 def gaussian_curvature(mesh:TriMesh, kind:str="mixed") -> np.ndarray:
     "(n,) pointwise Gaussian curvature K = angle defect / vertex area (`kind` of `mass`, default mixed Voronoi); 1/length²."
-    return angle_defect(mesh) / _require_positive(mass(mesh, kind), f"{kind} area")
+    return angle_defect(mesh) / require_positive_mass(mass(mesh, kind), f"{kind} area")
 
 # %% ../nbs/02_curvature.ipynb #358746de
+@takes_mesh
 def mean_curvature(mesh:TriMesh, kind:str="mixed") -> np.ndarray:
     "(n,) signed mean curvature H = <A^{-1} W X, n>/2 (outward normals: H > 0 on a sphere); 1/length."
-    a = _require_positive(mass(mesh, kind), f"{kind} area")
+    a = require_positive_mass(mass(mesh, kind), f"{kind} area")
     LX = (stiffness(mesh) @ mesh.vertices) / a[:, None]
     return 0.5 * np.einsum("ij,ij->i", LX, vertex_normals(mesh))
 
 # %% ../nbs/02_curvature.ipynb #4553bdb4
+@takes_mesh
 def heat_smooth(mesh:TriMesh, f, t:float, kind:str="barycentric") -> np.ndarray:
     "f (n,) or (n, d) diffused for time `t` (unit-area units) by one backward-Euler step (A + t·area·W) u = A f."
     f = as_vertex_array(f, mesh.n_vertices, "f")
@@ -62,7 +68,7 @@ def heat_smooth(mesh:TriMesh, f, t:float, kind:str="barycentric") -> np.ndarray:
     if not (np.isfinite(t) and t >= 0):
         raise OptionError(f"t must be finite and >= 0 (a diffusion time on the unit-area mesh, e.g. 1e-3), got {t}.")
     if t == 0: return f.copy()
-    a = _require_positive(mass(mesh, kind), f"{kind} area")
+    a = require_positive_mass(mass(mesh, kind), f"{kind} area")
     lhs = (sp.diags(a) + (t * a.sum()) * stiffness(mesh)).tocsc()
     rhs = a.reshape(-1, *[1] * (f.ndim - 1)) * f
     return splu(lhs).solve(rhs.reshape(f.shape[0], -1)).reshape(f.shape)

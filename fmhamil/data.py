@@ -14,6 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from .errors import DataNotFoundError, FmhamilError, MeshError, OptionError, ShapeError
+from .mesh import as_mesh, takes_mesh
 from .mesh import (TriMesh, check_mesh, clean, edges, find_data_dir, largest_component, load_mesh,
                           mesh_report, total_area)
 from .validate import as_p2p, as_vertex_indices
@@ -232,6 +233,7 @@ def synthetic_shape(n_vertices:int=5000, seed:int=0, cache:bool=True) -> TriMesh
     return _cached_shape(n, int(seed)) if cache else _build_shape(n, int(seed))
 
 # %% ../nbs/02a_data.ipynb #711354c2
+@takes_mesh
 def triangle_quality(mesh:TriMesh) -> np.ndarray:
     "Shape quality (m,) of each face, 4√3·area/(sum of squared edge lengths): 1 equilateral, 0 degenerate."
     X = mesh.vertices[mesh.faces]
@@ -266,6 +268,7 @@ def skinning_weights(cr:Creature, X:np.ndarray, tau:float|None=None) -> np.ndarr
     W = np.exp(-(D - D.min(1, keepdims=True)) / tau)
     return W / W.sum(1, keepdims=True)
 
+@takes_mesh
 def articulate(mesh:TriMesh, seed:int=0, strength:float=1.0, model:Creature|None=None, tau:float|None=None) -> TriMesh:
     "The creature `mesh` in a random pose drawn from `seed` (same connectivity, vertex i moved): linear blend skinning of `model` (default `creature(seed)`)."
     if not np.isfinite(strength) or strength < 0:
@@ -298,12 +301,14 @@ def inverse_permutation(perm) -> np.ndarray:
     inv = np.empty_like(p); inv[p] = np.arange(p.size)
     return inv
 
+@takes_mesh
 def permute_vertices(mesh:TriMesh, perm) -> TriMesh:
     "Renumber vertices: new vertex j is old vertex `perm[j]` (`new.vertices == mesh.vertices[perm]`); faces remapped, same surface."
     p = _as_permutation(perm, mesh.n_vertices)
     inv = np.empty_like(p); inv[p] = np.arange(p.size)
     return mesh.copy(vertices=mesh.vertices[p], faces=inv[mesh.faces])
 
+@takes_mesh
 def permute_faces(mesh:TriMesh, perm) -> TriMesh:
     "Reorder faces: new face j is old face `perm[j]` (vertices untouched)."
     return mesh.copy(faces=mesh.faces[_as_permutation(perm, mesh.n_faces, "face perm")])
@@ -377,6 +382,7 @@ def as_ground_truth(gt, n_source:int, n_target:int) -> GroundTruth:
         return GroundTruth(gt[0], gt[1], n_source, n_target, "rows")
     return GroundTruth.from_map(gt, n_source, n_target)
 
+@takes_mesh
 def same_triangulation(source:TriMesh, target:TriMesh) -> bool:
     "True when both meshes have the same vertex count and exactly the same faces: then the identity is their ground truth."
     return source.n_vertices == target.n_vertices and np.array_equal(source.faces, target.faces)
@@ -449,6 +455,7 @@ def row_file(mesh_path) -> Path|None:
     f = Path(mesh_path).with_suffix(".vts")
     return f if f.is_file() else None
 
+@takes_mesh
 def read_ground_truth(spec, source:TriMesh, target:TriMesh, base="auto", source_path=None, target_path=None) -> GroundTruth:
     "The ground truth of a pair from `spec`: 'identity', 'auto' (the meshes' `.vts` files, else the identity of one triangulation), a dense map file, two row files (source, target), or arrays (see `as_ground_truth`)."
     n_s, n_t = source.n_vertices, target.n_vertices
@@ -491,6 +498,7 @@ class ShapePair:
     ground_truth: "GroundTruth|None" = None
 
     def __post_init__(self):
+        object.__setattr__(self, "source", as_mesh(self.source, "source")); object.__setattr__(self, "target", as_mesh(self.target, "target"))
         n_s, n_t = self.source.n_vertices, self.target.n_vertices
         if self.gt is not None and self.ground_truth is not None:
             raise OptionError("pass gt (a dense map) or ground_truth (a GroundTruth), not both.")
@@ -525,6 +533,7 @@ class ShapePair:
         return isometric_distortion(self.source, self.target, self.gt)
 
 # %% ../nbs/02a_data.ipynb #5c313517
+@takes_mesh
 def edge_distortion(source:TriMesh, target:TriMesh, gt=None) -> np.ndarray:
     "Relative length change |l_t - l_s|/l_s (E,) of each source edge (order of `fmhamil.mesh.edges`) mapped by `gt` (default: identity, equal sizes)."
     if gt is None:
@@ -537,6 +546,7 @@ def edge_distortion(source:TriMesh, target:TriMesh, gt=None) -> np.ndarray:
     lt = np.linalg.norm(target.vertices[g[E[:, 1]]] - target.vertices[g[E[:, 0]]], axis=1)
     return np.abs(lt - ls) / ls
 
+@takes_mesh
 def isometric_distortion(source:TriMesh, target:TriMesh, gt=None) -> dict:
     "Statistics of `edge_distortion`: {'mean', 'median', 'p95', 'max'}."
     r = edge_distortion(source, target, gt)

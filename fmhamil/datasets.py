@@ -16,6 +16,7 @@ import numpy as np
 from .data import GroundTruth, read_ground_truth, row_file
 from .errors import DataNotFoundError, OptionError
 from .mesh import TriMesh, find_data_dir
+from .validate import as_count
 
 # %% auto #0
 __all__ = ['MESH_SUFFIXES', 'PAIRINGS', 'SPLITS', 'TUNING_SUBJECTS', 'REPORT_SUBJECTS', 'shape_class', 'mesh_class',
@@ -166,8 +167,7 @@ def shape_splits(files) -> dict:
 def benchmark_pairs(folder, split:str="report", n:int|None=None, seed:int=0, inter:float|None=0.5) -> list[PairSpec]:
     "A seeded list of pairs of one `split` of a collection (see above): `n` pairs (all if None); `inter` the fraction between different subjects (None: all pairs)."
     if split not in SPLITS: raise OptionError(f"unknown split {split!r}; use one of {SPLITS}.")
-    if n is not None and (isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1):
-        raise OptionError(f"the number of pairs must be a positive integer, got {n!r}.")
+    if n is not None: as_count(n, "the number of pairs")
     if inter is not None and not 0 <= inter <= 1: raise OptionError(f"inter must be in [0, 1] (a fraction), got {inter!r}.")
     files = find_shapes(find_data_dir(folder, required=True))
     where = shape_splits(files)

@@ -7,31 +7,21 @@ from __future__ import annotations
 
 import numpy as np
 
-from .basis import Basis
+from .basis import Basis, as_basis
 from .errors import NonFiniteError, OptionError, ShapeError
-from .validate import as_vertex_array
+from .validate import as_count, as_vertex_array
 
 # %% auto #0
-__all__ = ['ZERO_RTOL', 'DESCRIPTOR_KINDS', 'descriptor_spectrum', 'hks_times', 'hks', 'wks_energies', 'wks', 'hks_landmarks',
-           'wks_landmarks', 'normalize_descriptors', 'subsample_descriptors', 'descriptors']
+__all__ = ['DESCRIPTOR_KINDS', 'descriptor_spectrum', 'hks_times', 'hks', 'wks_energies', 'wks', 'hks_landmarks', 'wks_landmarks',
+           'normalize_descriptors', 'subsample_descriptors', 'descriptors']
 
 # %% ../nbs/04_descriptors.ipynb #f9714a25
-ZERO_RTOL = 1e-8    # |λ| below this fraction of max|λ| is treated as an exact zero eigenvalue
-
-def _as_basis(basis) -> Basis:
-    "`basis` checked: a `Basis` with finite vectors and values."
-    if not isinstance(basis, Basis):
-        raise ShapeError(f"expected a fmhamil Basis, got {type(basis).__name__}; "
-                         "compute one with fmhamil.basis.lbo_basis(mesh, k) or hamiltonian_basis(mesh, k, mu).")
-    if not (np.isfinite(basis.values).all() and np.isfinite(basis.vectors).all()):
-        raise NonFiniteError("the basis has NaN/inf eigenvalues or eigenvectors; recompute it (check the mesh with "
-                             "fmhamil.mesh.check_mesh).")
-    return basis
+_ZERO_RTOL = 1e-8    # |λ| below this fraction of max|λ| is treated as an exact zero eigenvalue
 
 def descriptor_spectrum(basis:Basis, shift="auto") -> np.ndarray:
     "(k,) eigenvalues the signatures use: `values` − s (s = values[0] if negative for 'auto', 0 for 'none', or a number); |λ| ≤ 1e-8·max|λ| set to 0."
-    lam = _as_basis(basis).values.copy()
-    tol = ZERO_RTOL * max(np.abs(lam).max(), np.finfo(float).tiny)
+    lam = as_basis(basis).values.copy()
+    tol = _ZERO_RTOL * max(np.abs(lam).max(), np.finfo(float).tiny)
     if isinstance(shift, str):
         if shift not in ("auto", "none"):
             raise OptionError(f"unknown shift {shift!r}; use 'auto', 'none' or a number.")
@@ -40,7 +30,7 @@ def descriptor_spectrum(basis:Basis, shift="auto") -> np.ndarray:
         s = float(shift)
         if not np.isfinite(s): raise OptionError(f"shift must be finite, got {shift}.")
     lam = lam - s
-    tol = ZERO_RTOL * max(np.abs(lam).max(), np.finfo(float).tiny)
+    tol = _ZERO_RTOL * max(np.abs(lam).max(), np.finfo(float).tiny)
     if lam.min() < -tol:
         raise OptionError(f"the basis ({basis.kind}) has eigenvalues down to {lam.min():.4g} after a shift of {s:.4g}; "
                           "heat and wave kernels need a spectrum >= 0: use shift='auto' (subtracts the ground-state "
@@ -56,11 +46,6 @@ def _positive(lam:np.ndarray, what:str) -> np.ndarray:
     return pos
 
 # %% ../nbs/04_descriptors.ipynb #45cb93dd
-def _count(n, name:str) -> int:
-    if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
-        raise OptionError(f"{name} must be a positive integer, got {n!r}.")
-    return int(n)
-
 def _as_positive_1d(x, name:str) -> np.ndarray:
     try: a = np.asarray(x, dtype=np.float64).reshape(-1)
     except (TypeError, ValueError):
@@ -71,7 +56,7 @@ def _as_positive_1d(x, name:str) -> np.ndarray:
 
 def hks_times(basis:Basis, n_times:int=100, shift="auto") -> np.ndarray:
     "(n_times,) log-spaced times from 4 ln10/λ_max to 4 ln10/λ_2 (Sun et al. 2009), λ_2 the smallest positive eigenvalue."
-    n_times = _count(n_times, "n_times")
+    n_times = as_count(n_times, "n_times")
     pos = _positive(descriptor_spectrum(basis, shift), "the automatic HKS time range")
     return np.geomspace(4 * np.log(10) / pos.max(), 4 * np.log(10) / pos.min(), n_times)
 
@@ -84,7 +69,7 @@ def _heat_coefficients(basis, n_times, times, shift):
 
 def hks(basis:Basis, n_times:int=100, times=None, scaled:bool=False, shift="auto") -> np.ndarray:
     "(n, T) heat kernel signature Σ_i exp(−t λ_i) φ_i(x)² at `times` (default: `hks_times(basis, n_times)`)."
-    basis = _as_basis(basis)
+    basis = as_basis(basis)
     _, t, coef = _heat_coefficients(basis, n_times, times, shift)
     H = np.square(basis.vectors) @ coef.T
     return H / coef.sum(1) if scaled else H
@@ -92,7 +77,7 @@ def hks(basis:Basis, n_times:int=100, times=None, scaled:bool=False, shift="auto
 # %% ../nbs/04_descriptors.ipynb #c2b97d96
 def wks_energies(basis:Basis, n_energies:int=100, sigma:float|None=None, shift="auto") -> tuple[np.ndarray, float]:
     "(energies (E,), sigma): E log-energies evenly spaced in [log λ_2 + 2σ, log λ_max − 2σ], σ = 7(log λ_max − log λ_2)/E (pyFM's auto_WKS)."
-    n_energies = _count(n_energies, "n_energies")
+    n_energies = as_count(n_energies, "n_energies")
     pos = _positive(descriptor_spectrum(basis, shift), "the automatic WKS energy range")
     e_min, e_max = np.log(pos.min()), np.log(pos.max())
     sigma = _wks_sigma(basis, n_energies, sigma, shift, e_min, e_max)
@@ -132,7 +117,7 @@ def _wave_coefficients(basis, n_energies, energies, sigma, shift):
 
 def wks(basis:Basis, n_energies:int=100, energies=None, sigma:float|None=None, scaled:bool=True, shift="auto") -> np.ndarray:
     "(n, E) wave kernel signature Σ_{λ_i>0} φ_i(x)² exp(−(e − log λ_i)²/2σ²) / C_e at log-`energies` (default `wks_energies`)."
-    basis = _as_basis(basis)
+    basis = as_basis(basis)
     keep, coef = _wave_coefficients(basis, n_energies, energies, sigma, shift)
     W = np.square(basis.vectors[:, keep]) @ coef.T
     if scaled:
@@ -155,7 +140,7 @@ def _as_landmarks(landmarks, n:int) -> np.ndarray:
 
 def hks_landmarks(basis:Basis, landmarks, n_times:int=100, times=None, scaled:bool=False, shift="auto") -> np.ndarray:
     "(n, p·T) heat kernels k_t(x, l) = Σ_i exp(−t λ_i) φ_i(x) φ_i(l) from each landmark l, column p·T + j = landmark p, time j."
-    basis = _as_basis(basis)
+    basis = as_basis(basis)
     L = _as_landmarks(landmarks, basis.n)
     _, _, coef = _heat_coefficients(basis, n_times, times, shift)               # (T, k)
     Wl = basis.vectors[L][:, None, :] * coef[None]                             # (p, T, k)
@@ -165,7 +150,7 @@ def hks_landmarks(basis:Basis, landmarks, n_times:int=100, times=None, scaled:bo
 def wks_landmarks(basis:Basis, landmarks, n_energies:int=100, energies=None, sigma:float|None=None,
                   scaled:bool=True, shift="auto") -> np.ndarray:
     "(n, p·E) wave kernels Σ_{λ_i>0} φ_i(x) φ_i(l) exp(−(e − log λ_i)²/2σ²) / C_e from each landmark l, landmark-major."
-    basis = _as_basis(basis)
+    basis = as_basis(basis)
     L = _as_landmarks(landmarks, basis.n)
     keep, coef = _wave_coefficients(basis, n_energies, energies, sigma, shift)  # (E, k+)
     Phi = basis.vectors[:, keep]
@@ -188,7 +173,7 @@ def subsample_descriptors(F, n_keep:int) -> np.ndarray:
     "(n, n_keep) evenly spaced columns of `F` (n, d), first and last included."
     F = np.asarray(F, dtype=np.float64)
     if F.ndim != 2: raise ShapeError(f"F must be (n, d), got shape {F.shape}.")
-    n_keep = _count(n_keep, "n_keep")
+    n_keep = as_count(n_keep, "n_keep")
     if n_keep > F.shape[1]:
         raise ShapeError(f"cannot keep {n_keep} of {F.shape[1]} descriptor columns; choose n_keep <= {F.shape[1]}.")
     return F[:, np.round(np.linspace(0, F.shape[1] - 1, n_keep)).astype(np.int64)]
@@ -199,7 +184,7 @@ DESCRIPTOR_KINDS = ("hks", "wks", "hks+wks")
 def descriptors(basis:Basis, kind:str="hks+wks", n:int=100, landmarks=None, n_keep:int|None=None,
                 normalize:bool=True, shift="auto") -> np.ndarray:
     "(n_vertices, d) stacked signatures: `kind` ∈ DESCRIPTOR_KINDS with `n` times/energies each, then their landmark kernels; `n_keep` evenly spaced columns, each of unit A-norm."
-    basis = _as_basis(basis)
+    basis = as_basis(basis)
     if kind not in DESCRIPTOR_KINDS: raise OptionError(f"unknown descriptor kind {kind!r}; use one of {DESCRIPTOR_KINDS}.")
     blocks = []
     if "hks" in kind: blocks.append(hks(basis, n, shift=shift))

@@ -13,19 +13,19 @@ from scipy.spatial import cKDTree
 
 from .errors import NonFiniteError, OptionError, ShapeError
 from .data import GroundTruth, as_ground_truth
-from .mesh import TriMesh, connected_components, edges, prepare_mesh, total_area
-from .validate import as_vertex_indices
+from .mesh import TriMesh, connected_components, edge_key, edges, prepare_mesh, takes_mesh, total_area
+from .validate import as_count, as_errors, as_vertex_indices
 
 # %% auto #0
-__all__ = ['NORMALIZATIONS', 'THRESHOLDS', 'strip_graph', 'geodesic_distances', 'reference_geodesics', 'pair_geodesics',
-           'geodesic_error', 'accuracy_curve', 'summary']
+__all__ = ['NORMALIZATIONS', 'THRESHOLDS', 'strip_graph', 'geodesic_distances', 'reference_geodesics', 'GeodesicIndex',
+           'geodesic_index', 'use_geodesic_index', 'pair_geodesics', 'geodesic_error', 'accuracy_curve', 'summary']
 
 # %% ../nbs/06_evaluation.ipynb #d082d786
 def _edge_faces(F:np.ndarray, n:int):
     "Edge id opposite each corner (m, 3), the edges (E, 2), and the first and second face of each edge (E,), (E,) (-1: none)."
     m = len(F)
     H = np.stack([F[:, [1, 2, 0]], F[:, [2, 0, 1]]], -1)        # (m, 3, 2): the edge opposite corner c
-    key = (np.minimum(H[..., 0], H[..., 1]) * n + np.maximum(H[..., 0], H[..., 1])).ravel()
+    key = edge_key(H[..., 0], H[..., 1], n).ravel()
     uk, eid = np.unique(key, return_inverse=True)
     cnt = np.bincount(eid, minlength=uk.size)
     order = np.argsort(eid, kind="stable"); start = np.cumsum(cnt) - cnt
@@ -67,10 +67,10 @@ def _strip_block(V, F, opp, f0, f1, f, c, depth:int):
         rx, ry, lx, ly = cat(rx, r2x), cat(ry, r2y), cat(l1x, lx), cat(l1y, ly)
     return out
 
+@takes_mesh
 def strip_graph(mesh:TriMesh, depth:int=4, block:int=4096) -> sp.csr_matrix:
     "(n, n) symmetric CSR graph: the mesh edges plus every straight surface segment from a vertex to a vertex crossing at most `depth` edges."
-    if not (isinstance(depth, (int, np.integer)) and not isinstance(depth, bool) and 0 <= depth <= 12):
-        raise OptionError(f"depth must be an integer in 0..12 (edges a segment may cross), got {depth!r}; 4 is the default.")
+    as_count(depth, "depth", 0, 12, " (edges a segment may cross; 4 is the default)")
     V, F, n = mesh.vertices, mesh.faces, mesh.n_vertices
     opp, E, f0, f1 = _edge_faces(F, n)
     I, J, W = [E[:, 0]], [E[:, 1]], [np.linalg.norm(V[E[:, 1]] - V[E[:, 0]], axis=1)]
@@ -105,6 +105,7 @@ def _graph(mesh:TriMesh, depth:int=4) -> sp.csr_matrix:
     "The strip graph of `mesh`, cached for the last four (mesh, depth) pairs."
     return _cached(_GRAPHS, (mesh.key, int(depth)), lambda: strip_graph(mesh, depth), 4)
 
+@takes_mesh
 def geodesic_distances(mesh:TriMesh, sources, targets=None, depth:int=4) -> np.ndarray:
     "Geodesic distances (len(sources), n), or (len(sources), len(targets)), by Dijkstra on the strip graph; inf across components."
     n = mesh.n_vertices
@@ -216,6 +217,7 @@ def _reference_one(mesh:TriMesh, s:np.ndarray, tg:np.ndarray, k:int) -> np.ndarr
     Dg = D[rows, ends]
     return np.where(np.isfinite(Dg), np.minimum(L, Dg), np.inf).reshape(s.size, tg.size)
 
+@takes_mesh
 def reference_geodesics(mesh:TriMesh, sources, targets, k=(7, 15)) -> np.ndarray:
     "Near-exact polyhedral geodesic distances (len(sources), len(targets)): Steiner paths (k points per edge, or the best over several k) straightened in their strips. Slow."
     n = mesh.n_vertices
@@ -332,13 +334,14 @@ class _Level:
         return out
 
 # %% ../nbs/06_evaluation.ipynb #74c3af7b
-class _PairIndex:
+class GeodesicIndex:
     "What pair queries on one target mesh reuse: its strip graph, edge length, area and global landmark fields."
     n_global = 64          # global landmarks ~sqrt(area / 64) apart
     reach, cover = 7.0, 9.0  # a level of spacing s keeps fields within reach*s and serves pairs with d <= cover*s
 
-    def __init__(self, mesh:TriMesh, depth:int):
-        self.G, self.X, self.n = _graph(mesh, depth), mesh.vertices, mesh.n_vertices
+    @takes_mesh
+    def __init__(self, mesh:TriMesh, depth:int=4):
+        self.G, self.X, self.n, self.depth = _graph(mesh, depth), mesh.vertices, mesh.n_vertices, int(depth)
         E = edges(mesh)
         self.h = float(np.linalg.norm(self.X[E[:, 1]] - self.X[E[:, 0]], axis=1).mean())
         self.area = total_area(mesh)
@@ -383,9 +386,18 @@ class _PairIndex:
 
 _INDEX: dict = {}
 
-def _pair_index(mesh:TriMesh, depth:int) -> _PairIndex:
-    "The `_PairIndex` of `mesh`, cached for the last two (mesh, depth) pairs."
-    return _cached(_INDEX, (mesh.key, int(depth)), lambda: _PairIndex(mesh, depth), 2)
+@takes_mesh
+def geodesic_index(mesh:TriMesh, depth:int=4) -> GeodesicIndex:
+    "The `GeodesicIndex` of `mesh` (what every pair query on it reuses), cached for the last two (mesh, depth) pairs."
+    return _cached(_INDEX, (mesh.key, int(depth)), lambda: GeodesicIndex(mesh, depth), 2)
+
+def use_geodesic_index(index:GeodesicIndex) -> None:
+    "Make `geodesic_error` / `pair_geodesics` on `index.mesh` reuse `index` (built elsewhere: another process of a sweep)."
+    if not isinstance(index, GeodesicIndex): raise OptionError(f"use_geodesic_index takes a GeodesicIndex, got {type(index).__name__}.")
+    key = (index.mesh.key, index.depth)
+    for store in (_INDEX, _GRAPHS): store.pop(key, None)
+    _cached(_INDEX, key, lambda: index, 2)
+    _cached(_GRAPHS, key, lambda: index.G, 4)
 
 # %% ../nbs/06_evaluation.ipynb #457d810b
 def _hub_pairs(mesh, src, dst, d, depth, min_pairs:int=64, max_hubs:int=256):
@@ -402,6 +414,7 @@ def _hub_pairs(mesh, src, dst, d, depth, min_pairs:int=64, max_hubs:int=256):
         d[s] = D[row[src[s]] - k, dst[s]]
     return int(hubs.size)
 
+@takes_mesh
 def pair_geodesics(mesh:TriMesh, a, b, depth:int=4, info:dict|None=None) -> np.ndarray:
     "Geodesic distances d(a_i, b_i) (k,) for many vertex pairs, without an n×n matrix: exact for short pairs, landmark bounds for long ones."
     n = mesh.n_vertices
@@ -409,8 +422,8 @@ def pair_geodesics(mesh:TriMesh, a, b, depth:int=4, info:dict|None=None) -> np.n
     out = np.zeros(a.size)
     ne = np.flatnonzero(a != b)
     if ne.size == 0: return out
-    idx = _pair_index(mesh, depth)
-    uk, inv = np.unique(np.minimum(a[ne], b[ne]) * n + np.maximum(a[ne], b[ne]), return_inverse=True)
+    idx = geodesic_index(mesh, depth)
+    uk, inv = np.unique(edge_key(a[ne], b[ne], n), return_inverse=True)
     ua, ub = uk // n, uk % n                                      # each unordered pair once
     cnt = np.bincount(np.r_[ua, ub], minlength=n)
     swap = cnt[ub] > cnt[ua]                                      # search from the endpoint more pairs share
@@ -454,7 +467,8 @@ def pair_geodesics(mesh:TriMesh, a, b, depth:int=4, info:dict|None=None) -> np.n
 NORMALIZATIONS = ("area", "diameter")
 THRESHOLDS = np.linspace(0, 0.25, 101); THRESHOLDS.flags.writeable = False
 
-def geodesic_error(target_mesh, p2p, gt, normalize:str="area", depth:int=4) -> np.ndarray:
+@takes_mesh
+def geodesic_error(target_mesh:TriMesh, p2p, gt, normalize:str="area", depth:int=4) -> np.ndarray:
     "Errors at the ground truth's rows (one per source vertex for a dense map): geodesic distance on the target between the mapped and the true vertex, divided by sqrt(target area) or the geodesic diameter; `gt` a dense map (n_source,), a pair (source_rows, target_rows) or a GroundTruth."
     if normalize not in NORMALIZATIONS:
         raise OptionError(f"unknown normalize={normalize!r}; use one of {NORMALIZATIONS} ('area': divide by sqrt(area), the usual protocol).")
@@ -465,23 +479,12 @@ def geodesic_error(target_mesh, p2p, gt, normalize:str="area", depth:int=4) -> n
     g = as_ground_truth(gt, p.size, n) if rows else GroundTruth.from_map(as_vertex_indices(gt, n, "gt", length=p.size), p.size, n)
     T = P.mesh
     d = pair_geodesics(T, P.from_given(p[g.source_rows]), P.from_given(g.target_rows), depth)
-    scale = np.sqrt(total_area(T)) if normalize == "area" else _pair_index(T, depth).diameter()
+    scale = np.sqrt(total_area(T)) if normalize == "area" else geodesic_index(T, depth).diameter()
     return d / scale
-
-def _as_errors(errors) -> np.ndarray:
-    "`errors` as a non-empty float64 vector of non-negative values (inf allowed: disconnected pairs)."
-    try: e = np.asarray(errors, dtype=np.float64).reshape(-1)
-    except (TypeError, ValueError) as ex:
-        raise ShapeError(f"errors must be a numeric array (one error per source vertex), got {type(errors).__name__} ({ex}).") from None
-    if e.size == 0: raise ShapeError("errors is empty: pass one error per source vertex (geodesic_error's result).")
-    if np.isnan(e).any():
-        raise NonFiniteError(f"errors has {int(np.isnan(e).sum())} NaN entries; compute them with geodesic_error.")
-    if (e < 0).any(): raise OptionError("errors must be >= 0 (they are distances); did you pass a signed difference?")
-    return e
 
 def accuracy_curve(errors, thresholds=THRESHOLDS) -> tuple[np.ndarray, np.ndarray]:
     "(thresholds (t,), fraction (t,) of vertices whose error is <= each threshold); non-decreasing for sorted thresholds."
-    e = np.sort(_as_errors(errors))
+    e = np.sort(as_errors(errors))
     t = np.asarray(thresholds, dtype=np.float64).reshape(-1)
     if t.size == 0 or not np.isfinite(t).all():
         raise ShapeError("thresholds must be a non-empty array of finite numbers, e.g. np.linspace(0, 0.25, 101).")
@@ -489,7 +492,7 @@ def accuracy_curve(errors, thresholds=THRESHOLDS) -> tuple[np.ndarray, np.ndarra
 
 def summary(errors) -> dict:
     "{'mean', 'median'} of the errors and {'at_0.05', 'at_0.1', 'at_0.25'}: fractions (in [0, 1]) of vertices with error <= 0.05, 0.1, 0.25."
-    e = _as_errors(errors)
+    e = as_errors(errors)
     _, acc = accuracy_curve(e, [0.05, 0.1, 0.25])
     return {"mean": float(e.mean()), "median": float(np.median(e)),
             "at_0.05": float(acc[0]), "at_0.1": float(acc[1]), "at_0.25": float(acc[2])}

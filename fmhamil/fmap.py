@@ -12,18 +12,19 @@ from functools import cached_property
 import numpy as np
 import scipy.sparse as sp
 
-from .basis import Basis
+from .basis import Basis, as_basis
 from .descriptor import subsample_descriptors
 from .parallel import both
 from .errors import ConvergenceError, NonFiniteError, NonManifoldError, OptionError, ShapeError
-from .validate import as_vertex_array
-from .mesh import TriMesh, inconsistent_edges
+from .validate import as_count, as_vertex_array
+from .mesh import TriMesh, inconsistent_edges, takes_mesh
 
 # %% auto #0
 __all__ = ['SOLVERS', 'face_gradient', 'multiplicative_operators', 'orientation_operators', 'FMapProblem', 'fmap_energy',
-           'energy_terms', 'solve_gd', 'solve_rowwise', 'solve_lbfgs', 'FunctionalMap']
+           'energy_terms', 'solve_gd', 'solve_rowwise', 'solve_lbfgs', 'check_solver', 'solve_fmap', 'FunctionalMap']
 
 # %% ../nbs/05_fmap.ipynb #440e3633
+@takes_mesh
 def face_gradient(mesh:TriMesh) -> sp.csr_matrix:
     "(3m, n) sparse gradient of piecewise-linear vertex functions: `(G @ f).reshape(m, 3)` is ∇f per face (zero rows on zero-area faces)."
     V, F = mesh.vertices, mesh.faces
@@ -51,15 +52,10 @@ def _stack(acc:np.ndarray, d:int, k:int) -> np.ndarray:
     return np.ascontiguousarray(acc.reshape(k, d, k).transpose(1, 0, 2))
 
 def _basis_block(basis:Basis, k:int|None, name:str) -> np.ndarray:
-    if not isinstance(basis, Basis):
-        raise ShapeError(f"{name} must be a fmhamil Basis, got {type(basis).__name__}; compute one with lbo_basis or hamiltonian_basis.")
-    k = basis.k if k is None else k
-    if isinstance(k, bool) or not isinstance(k, (int, np.integer)) or not 1 <= k <= basis.k:
-        raise ShapeError(f"{name} has {basis.k} functions, cannot use k = {k!r}; choose 1 <= k <= {basis.k} "
-                         "(or compute a larger basis).")
-    if not (np.isfinite(basis.vectors[:, :k]).all() and np.isfinite(basis.values[:k]).all()):
-        raise NonFiniteError(f"{name} has NaN/inf eigenvalues or eigenvectors; recompute it.")
-    return basis.vectors[:, :k]
+    "The first k functions (n, k) of a checked basis."
+    basis = as_basis(basis, name)
+    k = basis.k if k is None else as_count(k, f"k of {name}", 1, basis.k, f" ({name} has {basis.k} functions; or compute a larger basis)", ShapeError)
+    return as_basis(basis, name, k=k).vectors[:, :k]
 
 def multiplicative_operators(basis:Basis, F, k:int|None=None) -> np.ndarray:
     "(d, k, k) reduced multiplication operators D^f = Φᵀ A diag(f) Φ of the columns f of `F` (n, d)."
@@ -82,6 +78,7 @@ def _check_mesh_for(mesh:TriMesh, basis:Basis, name:str):
                          f"({basis.n} vertices{', different content hash' if mesh.n_vertices == basis.n else ''}); "
                          "pass the same mesh you gave to lbo_basis / hamiltonian_basis.")
 
+@takes_mesh
 def orientation_operators(mesh:TriMesh, basis:Basis, F, k:int|None=None) -> np.ndarray:
     "(d, k, k) reduced orientation operators (O^f)_kl = ∫ φ_k ⟨n × ∇f, ∇φ_l⟩ of the columns f of `F` (n, d), pyFM's discretisation."
     Phi = _basis_block(basis, k, "basis")
@@ -89,7 +86,7 @@ def orientation_operators(mesh:TriMesh, basis:Basis, F, k:int|None=None) -> np.n
     bad = inconsistent_edges(mesh)
     if len(bad):
         raise NonManifoldError(f"{len(bad)} edges join faces of opposite orientation, so the normal n (and the orientation "
-                               "term) is undefined there; reorient with fmhamil.mesh.clean(mesh) and recompute the basis.")
+                               "term) is undefined there; prepare the meshes with fmhamil.prepare_mesh (fmhamil.match does it) and recompute the bases.")
     n, k = Phi.shape
     F = as_vertex_array(F, n, "descriptors").reshape(n, -1)
     G = face_gradient(mesh)
@@ -117,6 +114,7 @@ def orientation_operators(mesh:TriMesh, basis:Basis, F, k:int|None=None) -> np.n
 # %% ../nbs/05_fmap.ipynb #51449cf6
 class FMapProblem:
     "Reduced data of a functional-map problem source → target: A (k_s, d), B (k_t, d), scaled eigenvalues, operator stacks on demand."
+    @takes_mesh
     def __init__(self, source_mesh:TriMesh|None, target_mesh:TriMesh|None, Bs:Basis, Bt:Basis, F_s, F_t,
                  k_s:int|None=None, k_t:int|None=None, n_ops:int|None=None, scale_eigenvalues:bool=True,
                  normalize_ops:bool=True):
@@ -203,8 +201,7 @@ class FMapProblem:
         "The same problem with the first k_s / k_t basis functions (operators sliced, eigenvalues rescaled)."
         k_s, k_t = self.k_s if k_s is None else k_s, self.k_t if k_t is None else k_t
         for k, kmax, nm in ((k_s, self.k_s, "k_s"), (k_t, self.k_t, "k_t")):
-            if isinstance(k, bool) or not isinstance(k, (int, np.integer)) or not 1 <= k <= kmax:
-                raise ShapeError(f"{nm} = {k!r} but the problem has {kmax} functions; choose 1..{kmax}.")
+            as_count(k, nm, 1, kmax, f" (the problem has {kmax} functions)", ShapeError)
         new = self.__class__.__new__(self.__class__)
         new.__dict__.update(self.__dict__)
         new.A, new.B = self.A[:k_s], self.B[:k_t]
@@ -422,15 +419,28 @@ def solve_lbfgs(problem:FMapProblem, alpha:float=1e-1, w_dcomm:float=0.0, w_orie
 # %% ../nbs/05_fmap.ipynb #01fecb89
 SOLVERS = ("lbfgs", "rowwise", "gd")
 
+def check_solver(solver:str, alpha:float, w_dcomm:float, w_orient:float) -> tuple[float, float, float]:
+    "The weights, checked for `solver` ∈ SOLVERS ('rowwise' takes only the data and Laplacian terms); OptionError otherwise."
+    if solver not in SOLVERS: raise OptionError(f"unknown solver {solver!r}; use one of {SOLVERS}.")
+    w = _check_weights(alpha, w_dcomm, w_orient)
+    if solver == "rowwise" and (w[1] or w[2]):
+        raise OptionError("solver='rowwise' minimises only the data + Laplacian-commutativity energy; "
+                          "use solver='lbfgs' (or 'gd') with w_dcomm / w_orient (or set them to 0, orientation='none').")
+    return w
+
+def solve_fmap(problem:FMapProblem, solver:str="lbfgs", alpha:float=1e-1, w_dcomm:float=0.0, w_orient:float=0.0, C0=None,
+               gtol:float=1e-6, maxiter:int=5000, step:str="armijo") -> tuple[np.ndarray, dict]:
+    "(C, info) minimising E(C) on `problem` with `solver` ∈ SOLVERS: the one dispatch `FunctionalMap` and `match` use."
+    alpha, w_dcomm, w_orient = check_solver(solver, alpha, w_dcomm, w_orient)
+    if solver == "rowwise": return solve_rowwise(problem, alpha)
+    if solver == "gd": return solve_gd(problem, alpha, w_dcomm, w_orient, C0=C0, step=step, gtol=gtol, maxiter=maxiter)
+    return solve_lbfgs(problem, alpha, w_dcomm, w_orient, C0=C0, gtol=gtol, maxiter=maxiter)
+
 class FunctionalMap:
     "Fit a functional map C (k_t, k_s) by minimising E(C); after `fit`: C_, energy_, terms_, info_, problem_."
     def __init__(self, k_s:int|None=None, k_t:int|None=None, alpha:float=1e-1, w_dcomm:float=0.0, w_orient:float=0.0,
                  solver:str="lbfgs", C0=None, gtol:float=1e-6, maxiter:int=5000, step:str="armijo"):
-        if solver not in SOLVERS: raise OptionError(f"unknown solver {solver!r}; use one of {SOLVERS}.")
-        _check_weights(alpha, w_dcomm, w_orient)
-        if solver == "rowwise" and (w_dcomm or w_orient):
-            raise OptionError("solver='rowwise' minimises only the data + Laplacian-commutativity energy; "
-                              "use solver='lbfgs' (or 'gd') with w_dcomm / w_orient.")
+        check_solver(solver, alpha, w_dcomm, w_orient)
         self.k_s, self.k_t, self.alpha, self.w_dcomm, self.w_orient = k_s, k_t, alpha, w_dcomm, w_orient
         self.solver, self.C0, self.gtol, self.maxiter, self.step = solver, C0, gtol, maxiter, step
 
@@ -443,9 +453,7 @@ class FunctionalMap:
         if (self.k_s or problem.k_s) != problem.k_s or (self.k_t or problem.k_t) != problem.k_t:
             problem = problem.truncate(self.k_s, self.k_t)
         w = (self.alpha, self.w_dcomm, self.w_orient)
-        if self.solver == "rowwise": C, info = solve_rowwise(problem, self.alpha)
-        elif self.solver == "gd": C, info = solve_gd(problem, *w, C0=self.C0, step=self.step, gtol=self.gtol, maxiter=self.maxiter)
-        else: C, info = solve_lbfgs(problem, *w, C0=self.C0, gtol=self.gtol, maxiter=self.maxiter)
+        C, info = solve_fmap(problem, self.solver, *w, C0=self.C0, gtol=self.gtol, maxiter=self.maxiter, step=self.step)
         self.C_, self.info_, self.problem_ = C, info, problem
         self.energy_ = fmap_energy(C, problem, *w)
         self.terms_ = energy_terms(C, problem, descr=bool(self.w_dcomm), orient=bool(self.w_orient))

@@ -12,12 +12,13 @@ import numpy as np
 from .errors import (EmptyMeshError, FaceIndexError, NonFiniteError, NonTriangleError, ShapeError)
 
 # %% auto #0
-__all__ = ['TriMesh', 'icosphere', 'torus', 'find_data_dir', 'face_areas', 'face_normals', 'vertex_normals', 'edges',
-           'edge_lengths', 'euler_characteristic', 'total_area', 'adjacency_matrix', 'connected_components',
-           'boundary_edges', 'boundary_loops', 'area_centroid', 'normalize_unit_area', 'denormalize',
-           'degenerate_faces', 'duplicate_vertex_groups', 'unreferenced_vertices', 'nonmanifold_edges',
-           'inconsistent_edges', 'MeshReport', 'mesh_report', 'check_mesh', 'CleanReport', 'clean', 'largest_component',
-           'triangulate', 'load_mesh', 'save_mesh', 'as_mesh', 'validate_mesh', 'PreparedMesh', 'prepare_mesh']
+__all__ = ['MESH_PARAMETERS', 'TriMesh', 'takes_mesh', 'icosphere', 'torus', 'find_data_dir', 'edge_key', 'face_areas',
+           'face_normals', 'vertex_normals', 'edges', 'edge_lengths', 'euler_characteristic', 'total_area',
+           'adjacency_matrix', 'connected_components', 'boundary_edges', 'boundary_loops', 'area_centroid',
+           'normalize_unit_area', 'denormalize', 'degenerate_faces', 'duplicate_vertex_groups', 'unreferenced_vertices',
+           'nonmanifold_edges', 'inconsistent_edges', 'MeshReport', 'mesh_report', 'check_mesh', 'CleanReport', 'clean',
+           'largest_component', 'triangulate', 'load_mesh', 'save_mesh', 'as_mesh', 'validate_mesh', 'PreparedMesh',
+           'prepare_mesh']
 
 # %% ../nbs/00_mesh.ipynb #45beb6f7
 class TriMesh:
@@ -76,6 +77,27 @@ class TriMesh:
     def __repr__(self):
         nm = f" {self.name!r}" if self.name else ""
         return f"TriMesh{nm}(n_vertices={self.n_vertices}, n_faces={self.n_faces})"
+
+# %% ../nbs/00_mesh.ipynb #5e1a0c11
+import functools
+import inspect
+
+MESH_PARAMETERS = ("mesh", "source", "target", "source_mesh", "target_mesh")
+
+def takes_mesh(f):
+    "Decorator: the parameters of `f` named in MESH_PARAMETERS accept a TriMesh, a (V, F) pair of arrays or a mesh file path (`as_mesh`); None passes through."
+    ps = list(inspect.signature(f).parameters)
+    where = {n: i for i, n in enumerate(ps) if n in MESH_PARAMETERS}
+    if not where: raise TypeError(f"takes_mesh: {f.__qualname__} has no parameter named one of {MESH_PARAMETERS}.")
+    at = {i: n for n, i in where.items()}
+    convert = lambda name, v: v if v is None or isinstance(v, TriMesh) else as_mesh(v, name)
+    @functools.wraps(f)
+    def wrapper(*args, **kw):
+        args = [convert(at[i], a) if i in at else a for i, a in enumerate(args)]
+        kw = {n: convert(n, v) if n in where else v for n, v in kw.items()}
+        return f(*args, **kw)
+    wrapper.__takes_mesh__ = tuple(where)
+    return wrapper
 
 # %% ../nbs/00_mesh.ipynb #763c3a31
 def _midpoint_subdivide(V:np.ndarray, F:np.ndarray):
@@ -150,10 +172,15 @@ def _half_edges(F:np.ndarray) -> np.ndarray:
     "The 3m directed half-edges (i, j) of faces `F` (m, 3); row h belongs to face h % m."
     return np.concatenate([F[:, [0, 1]], F[:, [1, 2]], F[:, [2, 0]]])
 
+def edge_key(a, b, n:int) -> np.ndarray:
+    "One int64 per unordered vertex pair (a, b) of a mesh of n vertices: min·n + max (the same for (a, b) and (b, a))."
+    a, b = np.asarray(a, np.int64), np.asarray(b, np.int64)
+    return np.minimum(a, b) * n + np.maximum(a, b)
+
 def _edge_table(F:np.ndarray, n:int):
     "Half-edges H (3m, 2), unique undirected edges E (E, 2) with E[:,0] <= E[:,1], and the edge index of each half-edge (3m,)."
     H = _half_edges(F)
-    key = np.minimum(H[:, 0], H[:, 1]) * n + np.maximum(H[:, 0], H[:, 1])   # one int64 per undirected edge
+    key = edge_key(H[:, 0], H[:, 1], n)
     uk, inv = np.unique(key, return_inverse=True)
     return H, np.stack([uk // n, uk % n], 1), inv.reshape(-1)
 
@@ -162,16 +189,19 @@ def _area_vectors(V:np.ndarray, F:np.ndarray) -> np.ndarray:
     X = V[F]
     return np.cross(X[:, 1] - X[:, 0], X[:, 2] - X[:, 0])
 
+@takes_mesh
 def face_areas(mesh:TriMesh) -> np.ndarray:
     "Triangle areas $a_f$, shape (m,)."
     return 0.5 * np.linalg.norm(_area_vectors(mesh.vertices, mesh.faces), axis=1)
 
+@takes_mesh
 def face_normals(mesh:TriMesh) -> np.ndarray:
     "Unit face normals (m, 3), right-hand rule on the corner order; zero rows for zero-area faces."
     N = _area_vectors(mesh.vertices, mesh.faces)
     l = np.linalg.norm(N, axis=1, keepdims=True)
     return np.divide(N, l, out=np.zeros_like(N), where=l > 0)
 
+@takes_mesh
 def vertex_normals(mesh:TriMesh) -> np.ndarray:
     "Area-weighted unit vertex normals (n, 3); zero rows for vertices in no face (or whose faces cancel)."
     N = _area_vectors(mesh.vertices, mesh.faces)            # |N| = 2 a_f: the area weighting comes for free
@@ -180,19 +210,23 @@ def vertex_normals(mesh:TriMesh) -> np.ndarray:
     l = np.linalg.norm(S, axis=1, keepdims=True)
     return np.divide(S, l, out=np.zeros_like(S), where=l > 0)
 
+@takes_mesh
 def edges(mesh:TriMesh) -> np.ndarray:
     "Unique undirected edges (E, 2), int64, rows (i, j) with i < j (i == j only from faces repeating a vertex), sorted."
     return _edge_table(mesh.faces, mesh.n_vertices)[1]
 
+@takes_mesh
 def edge_lengths(mesh:TriMesh, E:np.ndarray|None=None) -> np.ndarray:
     "Lengths (E,) of the edges `E` (default `edges(mesh)`)."
     E = edges(mesh) if E is None else np.asarray(E)
     return np.linalg.norm(mesh.vertices[E[:, 1]] - mesh.vertices[E[:, 0]], axis=1)
 
+@takes_mesh
 def euler_characteristic(mesh:TriMesh) -> int:
     "χ = V - E + F (every vertex counts, so an unreferenced vertex adds 1)."
     return int(mesh.n_vertices - len(edges(mesh)) + mesh.n_faces)
 
+@takes_mesh
 def total_area(mesh:TriMesh) -> float:
     "Surface area Σ_f a_f."
     return float(face_areas(mesh).sum())
@@ -204,6 +238,7 @@ def _relabel_by_first(labels:np.ndarray) -> np.ndarray:
     rank = np.empty(len(first), np.int64); rank[np.argsort(first)] = np.arange(len(first))
     return rank[inv.reshape(-1)]
 
+@takes_mesh
 def adjacency_matrix(mesh:TriMesh) -> sp.csr_matrix:
     "Symmetric (n, n) 0/1 vertex adjacency of the mesh edges, CSR."
     E = edges(mesh); n = mesh.n_vertices
@@ -211,12 +246,14 @@ def adjacency_matrix(mesh:TriMesh) -> sp.csr_matrix:
     A.data[:] = 1.0                                           # an edge listed twice is still one edge
     return A
 
+@takes_mesh
 def connected_components(mesh:TriMesh) -> tuple[int, np.ndarray]:
     "Number of connected components and a label per vertex (n,) int64, numbered by lowest vertex."
     k, lab = csgraph.connected_components(adjacency_matrix(mesh), directed=False)
     return int(k), _relabel_by_first(lab)
 
 # %% ../nbs/00_mesh.ipynb #018c6126
+@takes_mesh
 def boundary_edges(mesh:TriMesh) -> np.ndarray:
     "Directed boundary half-edges (b, 2): edges used by exactly one face, oriented as in that face."
     H, E, inv = _edge_table(mesh.faces, mesh.n_vertices)
@@ -234,6 +271,7 @@ def _n_boundary_loops(mesh:TriMesh) -> int:
     B, _, lab = _boundary_graph(mesh)
     return int(np.unique(lab[B[:, 0]]).size) if len(B) else 0
 
+@takes_mesh
 def boundary_loops(mesh:TriMesh) -> list[np.ndarray]:
     "Closed boundary loops, each an int64 array of vertices in order (first = lowest), sorted by first vertex; [] if closed."
     B, G, lab = _boundary_graph(mesh)
@@ -251,6 +289,7 @@ def boundary_loops(mesh:TriMesh) -> list[np.ndarray]:
     return [csgraph.depth_first_order(G, s, directed=True, return_predecessors=False).astype(np.int64) for s in starts]
 
 # %% ../nbs/00_mesh.ipynb #31741a3c
+@takes_mesh
 def area_centroid(mesh:TriMesh) -> np.ndarray:
     "Area-weighted centroid of the surface (3,): Σ_f a_f · (centroid of f) / Σ_f a_f."
     a = face_areas(mesh)
@@ -259,6 +298,7 @@ def area_centroid(mesh:TriMesh) -> np.ndarray:
                                   "check the coordinates (all vertices coincide or lie on a line?).")
     return (a[:, None] * mesh.vertices[mesh.faces].mean(1)).sum(0) / a.sum()
 
+@takes_mesh
 def normalize_unit_area(mesh:TriMesh) -> tuple[TriMesh, np.ndarray, float]:
     "`(new_mesh, center (3,), scale)` with new vertices `(V - center) * scale`, total area 1, area centroid 0."
     c = area_centroid(mesh)
@@ -298,10 +338,12 @@ def _duplicate_faces(F:np.ndarray) -> np.ndarray:
     _, first, inv = np.unique(np.sort(F, 1), axis=0, return_index=True, return_inverse=True)
     return np.flatnonzero(first[inv.reshape(-1)] != np.arange(F.shape[0]))
 
+@takes_mesh
 def degenerate_faces(mesh:TriMesh, rtol:float=1e-12) -> np.ndarray:
     "Indices of faces that repeat a vertex or have area <= `rtol` × mean face area."
     return _degenerate(mesh.vertices, mesh.faces, rtol)
 
+@takes_mesh
 def duplicate_vertex_groups(mesh:TriMesh, tol:float=0.0) -> list[np.ndarray]:
     "Groups (ascending index arrays, ordered by lowest index) of vertices at the same position (within `tol`)."
     rep = _duplicate_rep(mesh.vertices, tol)
@@ -309,6 +351,7 @@ def duplicate_vertex_groups(mesh:TriMesh, tol:float=0.0) -> list[np.ndarray]:
     idx = idx[np.argsort(rep[idx], kind="stable")]
     return np.split(idx, np.flatnonzero(np.diff(rep[idx])) + 1) if idx.size else []
 
+@takes_mesh
 def unreferenced_vertices(mesh:TriMesh) -> np.ndarray:
     "Indices of vertices that belong to no face."
     used = np.zeros(mesh.n_vertices, bool); used[mesh.faces.ravel()] = True
@@ -321,11 +364,13 @@ def _edge_use(F:np.ndarray, n:int):
     fwd = np.bincount(inv, weights=H[:, 0] < H[:, 1], minlength=len(E))   # half-edges going i -> j with i < j
     return E, cnt, (cnt == 2) & (fwd != 1)
 
+@takes_mesh
 def nonmanifold_edges(mesh:TriMesh) -> np.ndarray:
     "Edges (k, 2) shared by more than two faces."
     E, cnt, _ = _edge_use(mesh.faces, mesh.n_vertices)
     return E[cnt > 2]
 
+@takes_mesh
 def inconsistent_edges(mesh:TriMesh) -> np.ndarray:
     "Interior edges (k, 2) whose two faces traverse them in the same direction (orientation flips there)."
     E, _, same = _edge_use(mesh.faces, mesh.n_vertices)
@@ -388,6 +433,7 @@ class MeshReport:
         lines += ["  defects:"] + [f"    {s}" for s in d] if d else ["  no defects"]
         return "\n".join(lines)
 
+@takes_mesh
 def mesh_report(mesh:TriMesh, tol:float=0.0) -> MeshReport:
     "Counts and defects of `mesh` (duplicate vertices: exactly coincident, or within `tol`)."
     E, cnt, same = _edge_use(mesh.faces, mesh.n_vertices)
@@ -401,6 +447,7 @@ def mesh_report(mesh:TriMesh, tol:float=0.0) -> MeshReport:
 # %% ../nbs/00_mesh.ipynb #c34b7e90
 _REPAIR = " Call fmhamil.mesh.clean(mesh) to repair it."
 
+@takes_mesh
 def check_mesh(mesh:TriMesh, allow_boundary:bool=True, allow_components:bool=True, allow_misoriented:bool=True) -> MeshReport:
     "Raise the specific `MeshError` for the first defect found (see `mesh_report`); return the report if there is none."
     r = mesh_report(mesh)
@@ -481,6 +528,7 @@ def _coherent_flips(F:np.ndarray, n:int, tolerant:bool=False):
     out[lab[:m] == lab[m:]] = False                            # a non-orientable piece: no choice is consistent, keep it
     return out, bad
 
+@takes_mesh
 def clean(mesh:TriMesh, merge_tol:float=0.0, reorient:bool=True) -> tuple[TriMesh, np.ndarray, CleanReport]:
     "Repair `mesh`: `(new_mesh, old_to_new (n_old,) int64, CleanReport)`; raises NonManifoldError if non-manifold edges remain."
     V, F, n = mesh.vertices, mesh.faces, mesh.n_vertices
@@ -514,6 +562,7 @@ def clean(mesh:TriMesh, merge_tol:float=0.0, reorient:bool=True) -> tuple[TriMes
                                         removed_duplicate_faces=dup, removed_unreferenced_vertices=np.flatnonzero(~used & (rep == ar)),
                                         flipped_faces=flipped, kept_faces=kept)
 
+@takes_mesh
 def largest_component(mesh:TriMesh) -> tuple[TriMesh, np.ndarray]:
     "The connected component with the most faces (ties: lowest label), and old_to_new (n,) with -1 for dropped vertices."
     _, lab = connected_components(mesh)
@@ -873,6 +922,7 @@ def _write_stl(mesh, f, binary):
 
 _WRITERS = {".off": _write_off, ".obj": _write_obj, ".ply": _write_ply, ".stl": _write_stl}
 
+@takes_mesh
 def save_mesh(mesh:TriMesh, path, binary:bool=True) -> Path:
     "Write `mesh` to .off/.obj/.ply/.stl/.mat (format from the extension; `binary` for .ply/.stl). Returns the path."
     if not isinstance(mesh, TriMesh): raise ShapeError(f"save_mesh needs a TriMesh, got {type(mesh).__name__}; wrap arrays in TriMesh(V, F).")
@@ -899,8 +949,8 @@ def as_mesh(mesh, name:str|None=None) -> TriMesh:
     if isinstance(mesh, (str, Path)): return load_mesh(mesh)
     try: V, F = mesh
     except (TypeError, ValueError):
-        raise ShapeError(f"a mesh must be a fmhamil TriMesh, a (vertices (n, 3), faces (m, 3)) pair or a mesh file path, "
-                         f"got {type(mesh).__name__}.") from None
+        raise ShapeError(f"{name or 'a mesh'} must be a fmhamil TriMesh, a (vertices (n, 3), faces (m, 3)) pair or a mesh "
+                         f"file path, got {type(mesh).__name__}.") from None
     return TriMesh(V, F, name=name)
 
 def validate_mesh(mesh, name:str="mesh") -> TriMesh:

@@ -10,10 +10,10 @@ import scipy.sparse as sp
 from scipy.sparse.linalg import LinearOperator
 
 from .errors import OptionError, UnreferencedVertexError
-from .mesh import TriMesh
+from .mesh import TriMesh, takes_mesh
 
 # %% auto #0
-__all__ = ['MASS_KINDS', 'cotangents', 'stiffness', 'mass', 'mass_matrix', 'laplacian']
+__all__ = ['MASS_KINDS', 'cotangents', 'stiffness', 'mass', 'mass_matrix', 'require_positive_mass', 'laplacian']
 
 # %% ../nbs/01_operators.ipynb #d454f0eb
 def _corner_dots(V:np.ndarray, F:np.ndarray):
@@ -27,6 +27,7 @@ def _corner_dots(V:np.ndarray, F:np.ndarray):
     dbl_area = np.linalg.norm(np.cross(e[:, 0], e[:, 1]), axis=1)
     return d, l2, dbl_area
 
+@takes_mesh
 def cotangents(mesh:TriMesh, eps:float=1e-5) -> np.ndarray:
     "(m, 3) mollified cotangent of the angle at each face corner: d_c / max(2·area, eps·Σℓ²)."
     d, l2, dbl_area = _corner_dots(mesh.vertices, mesh.faces)
@@ -35,6 +36,7 @@ def cotangents(mesh:TriMesh, eps:float=1e-5) -> np.ndarray:
     return np.divide(d, D[:, None], out=np.zeros_like(d), where=D[:, None] > 0)
 
 # %% ../nbs/01_operators.ipynb #9f7cbe3e
+@takes_mesh
 def stiffness(mesh:TriMesh, eps:float=1e-5, clamp_negative:bool=False) -> sp.csr_matrix:
     "(n, n) cotangent stiffness W (symmetric PSD, rows sum to 0); `eps` mollifies slivers, `clamp_negative` zeroes positive off-diagonals."
     n, F = mesh.n_vertices, mesh.faces
@@ -51,6 +53,7 @@ def stiffness(mesh:TriMesh, eps:float=1e-5, clamp_negative:bool=False) -> sp.csr
 # %% ../nbs/01_operators.ipynb #cc44b23d
 MASS_KINDS = ("barycentric", "mixed")
 
+@takes_mesh
 def mass(mesh:TriMesh, kind:str="barycentric") -> np.ndarray:
     "(n,) lumped vertex areas: `kind` 'barycentric' (1/3 of incident areas) or 'mixed' (Meyer et al. mixed Voronoi)."
     if kind not in MASS_KINDS:
@@ -69,24 +72,26 @@ def mass(mesh:TriMesh, kind:str="barycentric") -> np.ndarray:
                         np.where(obtuse, area[:, None] / 2, area[:, None] / 4), vor)
     return np.bincount(F.ravel(), weights=part.ravel(), minlength=mesh.n_vertices)
 
+@takes_mesh
 def mass_matrix(mesh:TriMesh, kind:str="barycentric") -> sp.csr_matrix:
     "(n, n) sparse diagonal lumped mass matrix A = diag(mass(mesh, kind))."
     return sp.diags(mass(mesh, kind)).tocsr()
 
 # %% ../nbs/01_operators.ipynb #51fdbabe
-def _require_positive(a:np.ndarray, what:str="mass") -> np.ndarray:
+def require_positive_mass(a:np.ndarray, what:str="mass") -> np.ndarray:
     "`a` unchanged if all entries are > 0, else an UnreferencedVertexError naming the vertices."
     bad = np.flatnonzero(~(a > 0))
     if bad.size:
         raise UnreferencedVertexError(
             f"{bad.size} vertices have zero {what} (first: {bad[:5].tolist()}): they belong to no face or only to "
-            "zero-area faces, so A is singular; remove them (fmhamil.mesh.clean) before building operators.")
+            "zero-area faces, so A is singular; prepare the mesh with fmhamil.prepare_mesh(mesh) (fmhamil.match does it), which drops them.")
     return a
 
+@takes_mesh
 def laplacian(mesh:TriMesh, kind:str="barycentric", eps:float=1e-5) -> LinearOperator:
     "(n, n) LinearOperator applying L = A^{-1} W (mass `kind` as in `mass`); never forms A^{-1}."
     W = stiffness(mesh, eps)
-    a = _require_positive(mass(mesh, kind))
+    a = require_positive_mass(mass(mesh, kind))
     def matmat(X):
         return (W @ X) / (a if X.ndim == 1 else a[:, None])
     def rmatmat(X):                                     # L^T = W A^{-1} (W symmetric)

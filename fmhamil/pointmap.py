@@ -12,36 +12,27 @@ import scipy.linalg as sla
 from scipy.spatial import cKDTree
 
 from .errors import ConvergenceError, NonFiniteError, OptionError, ShapeError
-from .mesh import TriMesh, adjacency_matrix
-from .validate import as_p2p
+from .basis import as_basis
+from .mesh import TriMesh, adjacency_matrix, takes_mesh
+from .validate import as_count, as_matrix, as_p2p
 
 # %% auto #0
-__all__ = ['KNN_METHODS', 'TREE_MAX_DIM', 'CLUSTER_MAX_DIM', 'CLUSTER_MIN_PAIRS', 'CLUSTER_HIGH_DIM_PAIRS', 'CLUSTER_MIN_SHARE',
-           'SPACES', 'FINAL_STEPS', 'SEED_TARGETS', 'knn', 'p2p_to_fmap', 'fmap_to_p2p', 'icp_refine', 'local_nn',
-           'zoomout']
+__all__ = ['KNN_METHODS', 'SPACES', 'knn', 'p2p_to_fmap', 'fmap_to_p2p', 'icp_refine', 'local_nn', 'zoomout']
 
 # %% ../nbs/05a_pointmap.ipynb #ffd0b3ea
 KNN_METHODS = ("auto", "tree", "blas", "cluster")
-TREE_MAX_DIM = 8              # kd-trees beat brute force up to about this dimension, on any data
-CLUSTER_MAX_DIM = 100         # up to this dimension the pruned search wins from CLUSTER_MIN_PAIRS pairs ...
-CLUSTER_MIN_PAIRS = 2 ** 25
-CLUSTER_HIGH_DIM_PAIRS = 2 ** 27   # ... above it, only from this many ...
-CLUSTER_MIN_SHARE = 10        # ... and with n_x >= n_y / CLUSTER_MIN_SHARE queries
+_TREE_MAX_DIM = 8              # kd-trees beat brute force up to about this dimension, on any data
+_CLUSTER_MAX_DIM = 100         # up to this dimension the pruned search wins from _CLUSTER_MIN_PAIRS pairs ...
+_CLUSTER_MIN_PAIRS = 2 ** 25
+_CLUSTER_HIGH_DIM_PAIRS = 2 ** 27   # ... above it, only from this many ...
+_CLUSTER_MIN_SHARE = 10        # ... and with n_x >= n_y / _CLUSTER_MIN_SHARE queries
 _U32 = 2.0 ** -24             # unit round-off of float32
 _SLACK = 1e-10                # float64 round-off allowance in the pruning bounds (norms scaled to <= 1)
 _RECHECK = 1 << 16            # screened candidates buffered before their exact re-check
 
 def _points(X, name:str) -> np.ndarray:
     "`X` as a C-contiguous float64 (n, d) array with n, d >= 1 and finite entries."
-    try: A = np.asarray(X, dtype=np.float64)
-    except (TypeError, ValueError) as e:
-        raise ShapeError(f"{name} must be a numeric (n, d) array of points, got {type(X).__name__} ({e}).") from None
-    if A.ndim != 2 or 0 in A.shape:
-        raise ShapeError(f"{name} must be a non-empty 2-D array (n, d), one point per row; got shape {A.shape}.")
-    if not np.isfinite(A).all():
-        bad = np.flatnonzero(~np.isfinite(A).all(1))
-        raise NonFiniteError(f"{name} has NaN/inf in {bad.size} rows (first: {bad[:5].tolist()}); remove or replace them.")
-    return np.ascontiguousarray(A)
+    return as_matrix(X, name)
 
 def _rowsq(X:np.ndarray) -> np.ndarray: return np.einsum("ij,ij->i", X, X)
 def _rowdot(X:np.ndarray, Y:np.ndarray) -> np.ndarray: return np.einsum("ij,ij->i", X, Y)
@@ -189,9 +180,9 @@ def _cluster_nn(X:np.ndarray, Y:np.ndarray, chunk:int=512, n_clusters:int|None=N
 
 def _knn_method(n_x:int, n_y:int, d:int) -> str:
     "The method `knn(method='auto')` uses for these sizes."
-    if d <= TREE_MAX_DIM: return "tree"
-    enough = n_x * n_y >= (CLUSTER_MIN_PAIRS if d <= CLUSTER_MAX_DIM else CLUSTER_HIGH_DIM_PAIRS)
-    return "cluster" if enough and n_x * CLUSTER_MIN_SHARE >= n_y else "blas"
+    if d <= _TREE_MAX_DIM: return "tree"
+    enough = n_x * n_y >= (_CLUSTER_MIN_PAIRS if d <= _CLUSTER_MAX_DIM else _CLUSTER_HIGH_DIM_PAIRS)
+    return "cluster" if enough and n_x * _CLUSTER_MIN_SHARE >= n_y else "blas"
 
 def knn(X, Y, return_distance:bool=False, method:str="auto", chunk:int=512):
     "For each row of `X` (n_x, d) the index (n_x,) int64 of the nearest row of `Y` (n_y, d) (exact; ties: the lowest index, except for 'tree'); with `return_distance`, also the distances (n_x,)."
@@ -199,8 +190,7 @@ def knn(X, Y, return_distance:bool=False, method:str="auto", chunk:int=512):
     if X.shape[1] != Y.shape[1]:
         raise ShapeError(f"X has {X.shape[1]} columns but Y has {Y.shape[1]}: both must be points in the same space.")
     if method not in KNN_METHODS: raise OptionError(f"unknown knn method {method!r}; use one of {KNN_METHODS}.")
-    if not (isinstance(chunk, (int, np.integer)) and chunk >= 1):
-        raise OptionError(f"chunk must be a positive integer (rows per block), got {chunk!r}.")
+    as_count(chunk, "chunk", hint=" (rows per block)")
     if method == "auto": method = _knn_method(X.shape[0], Y.shape[0], X.shape[1])
     if method == "tree": idx = cKDTree(Y).query(X, k=1, workers=-1)[1].astype(np.int64)
     elif method == "blas": idx = _blas_nn(X, Y, chunk)
@@ -210,15 +200,9 @@ def knn(X, Y, return_distance:bool=False, method:str="auto", chunk:int=512):
 
 # %% ../nbs/05a_pointmap.ipynb #b83e5602
 def _basis_arrays(B, name:str) -> tuple[np.ndarray, np.ndarray]:
-    "(vectors (n, k), mass (n,)) of a `Basis` (anything with `.vectors` and `.mass`)."
-    V, a = getattr(B, "vectors", None), getattr(B, "mass", None)
-    if V is None or a is None:
-        raise ShapeError(f"{name} must be a fmhamil Basis (with .vectors and .mass), got {type(B).__name__}; "
-                         "build one with fmhamil.basis.lbo_basis or hamiltonian_basis.")
-    V, a = np.asarray(V, dtype=np.float64), np.asarray(a, dtype=np.float64)
-    if V.ndim != 2 or a.shape != (V.shape[0],):
-        raise ShapeError(f"{name} has vectors {V.shape} and mass {a.shape}; they must be (n, k) and (n,).")
-    return V, a
+    "(vectors (n, k), mass (n,)) of a checked `Basis`."
+    B = as_basis(B, name)
+    return B.vectors, B.mass
 
 def _as_k(k, k_max:int, name:str) -> int:
     "A number of basis functions in 1..k_max (None: k_max)."
@@ -230,16 +214,11 @@ def _as_k(k, k_max:int, name:str) -> int:
 
 def _as_fmap(C, k_s_max:int, k_t_max:int) -> np.ndarray:
     "`C` as a finite float64 (k_t, k_s) matrix that fits the bases."
-    try: M = np.asarray(C, dtype=np.float64)
-    except (TypeError, ValueError) as e:
-        raise ShapeError(f"C must be a numeric (k_t, k_s) matrix, got {type(C).__name__} ({e}).") from None
-    if M.ndim != 2 or 0 in M.shape:
-        raise ShapeError(f"C must be a 2-D (k_t, k_s) matrix, got shape {M.shape}.")
+    M = as_matrix(C, "C", "(k_t, k_s) matrix")
     if M.shape[1] > k_s_max or M.shape[0] > k_t_max:
         raise ShapeError(f"C has shape {M.shape} = (k_t, k_s) but the source basis has {k_s_max} functions and the "
                          f"target basis {k_t_max}; C maps source coefficients (columns) to target coefficients (rows), "
                          "so pass C.T if you built it the other way, or compute larger bases.")
-    if not np.isfinite(M).all(): raise NonFiniteError("C has NaN/inf entries; check the solver that produced it.")
     return M
 
 def _as_p2p(p2p, n_s:int, n_t:int, name:str="p2p") -> np.ndarray:
@@ -382,7 +361,7 @@ def icp_refine(C, Bs, Bt, n_iter:int=10, tol:float=1e-3, samples=None, seed:int=
     Vs, _ = _basis_arrays(Bs, "Bs"); Vt, _ = _basis_arrays(Bt, "Bt")
     C = _as_fmap(C, Vs.shape[1], Vt.shape[1])
     _check_space(space)
-    if not (isinstance(n_iter, (int, np.integer)) and n_iter >= 0): raise OptionError(f"n_iter must be an integer >= 0, got {n_iter!r}.")
+    as_count(n_iter, "n_iter", low=0)
     if not 0 <= tol < 1: raise OptionError(f"tol is a fraction of points in [0, 1), got {tol!r}.")
     k_t, k_s = C.shape
     S = _Sampled(Bs, Bt, samples, seed, k_s)
@@ -454,9 +433,10 @@ def local_nn(X, Y, start, graph) -> np.ndarray:
     return _walk(X.astype(np.float32), lambda j: (Y32[j], y2[j]), g, indptr, indices)
 
 # %% ../nbs/05a_pointmap.ipynb #d946a09c
-FINAL_STEPS = 2      # sampled ZoomOut: steps at k_final from the source samples onto every target vertex
-SEED_TARGETS = 500   # ZoomOut along the target's edges: sampled target vertices that start a second walk
+_FINAL_STEPS = 2      # sampled ZoomOut: steps at k_final from the source samples onto every target vertex
+_SEED_TARGETS = 500   # ZoomOut along the target's edges: sampled target vertices that start a second walk
 
+@takes_mesh
 def zoomout(init, Bs, Bt, k_final:int, step:int=1, k_init:int|None=None, samples=3000, seed:int=0,
             space:str="source", method:str="auto", vertices=None, target_mesh:TriMesh|None=None) -> tuple[np.ndarray, np.ndarray, dict]:
     "ZoomOut (Melzi et al. 2019) from a map `init` (C0 (k_t, k_s), or p2p (n_s,) with `k_init`) to k_final functions: (C, p2p (n_s,), info); with `vertices`, p2p holds the images of those source vertices only; with `target_mesh`, sampled steps reach every target vertex by walks along its edges."
@@ -466,7 +446,7 @@ def zoomout(init, Bs, Bt, k_final:int, step:int=1, k_init:int|None=None, samples
     if not (isinstance(k_final, (int, np.integer)) and 1 <= k_final <= kmax):
         raise ShapeError(f"k_final = {k_final!r} but the bases have {Vs.shape[1]} (source) and {Vt.shape[1]} (target) "
                          f"functions; choose 1..{kmax} or compute larger bases.")
-    if not (isinstance(step, (int, np.integer)) and step >= 1): raise OptionError(f"step must be a positive integer, got {step!r}.")
+    as_count(step, "step")
     _check_space(space)
     v = _vertex_subset(vertices, Vs.shape[0])
     if np.ndim(init) == 1:
@@ -480,7 +460,7 @@ def zoomout(init, Bs, Bt, k_final:int, step:int=1, k_init:int|None=None, samples
                              "(truncate C0, or raise k_final).")
     graph = None if target_mesh is None else _graph_csr(target_mesh, Vt.shape[0])
     if graph is not None and isinstance(samples, (int, np.integer)) and not isinstance(samples, bool):
-        samples = (samples, min(int(samples), SEED_TARGETS))     # target samples only seed the walks
+        samples = (samples, min(int(samples), _SEED_TARGETS))     # target samples only seed the walks
     S = _Sampled(Bs, Bt, samples, seed, k_final)
     k_t, k_s = C.shape
     sizes, changed, T_prev = [], [], None
@@ -503,7 +483,7 @@ def zoomout(init, Bs, Bt, k_final:int, step:int=1, k_init:int|None=None, samples
             k_s, k_t = min(k_s + step, k_final), min(k_t + step, k_final)
             C = S.to_fmap(T, k_s, k_t); T_prev = T
             sizes.append(k_s if k_s == k_t else (k_t, k_s))
-        for _ in range(FINAL_STEPS if S.tgt is not None else 0):
+        for _ in range(_FINAL_STEPS if S.tgt is not None else 0):
             # steps at k_final onto *all* target vertices: they remove the target sampling from the final C
             C = S.to_fmap(S.to_p2p(C, space, method, all_targets=True), k_final, k_final, all_targets=True)
     t1 = time.perf_counter()

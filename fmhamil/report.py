@@ -20,37 +20,18 @@ from matplotlib.figure import Figure
 from scipy.spatial import cKDTree
 
 from .errors import NonFiniteError, OptionError, ShapeError
-from .evaluation import _as_errors, accuracy_curve
-from .validate import as_vertex_array, as_vertex_indices
-from .mesh import TriMesh
-from .viz import color_limits          # one rule for colour ranges, shared with the 3D views
+from .evaluation import accuracy_curve
+from .registry import BASES
+from .validate import as_count, as_errors, as_vertex_array, as_vertex_indices
+from .mesh import TriMesh, takes_mesh
+from .viz import color_limits, colormap, value_colors   # one rule for colours and their ranges, shared with the 3D views
 
 # %% auto #0
-__all__ = ['TEXTURE_UV', 'value_colors', 'face_colors', 'auto_view', 'view_frame', 'render_mesh', 'figure_png', 'save_figure',
-           'errors_on_target', 'error_heatmap_figure', 'texture_uv', 'checkerboard', 'target_to_source',
-           'texture_colors', 'texture_transfer', 'texture_figure', 'fmap_figure', 'accuracy_figure', 'html_report']
+__all__ = ['TEXTURE_UV', 'face_colors', 'auto_view', 'view_frame', 'render_mesh', 'figure_png', 'save_figure', 'errors_on_target',
+           'error_heatmap_figure', 'texture_uv', 'checkerboard', 'target_to_source', 'texture_colors',
+           'texture_transfer', 'texture_figure', 'fmap_figure', 'accuracy_figure', 'html_report']
 
 # %% ../nbs/06a_report.ipynb #75fb0cb6
-def _cmap(cmap) -> Colormap:
-    "A matplotlib colormap from a name or a `Colormap`; OptionError for an unknown name."
-    if isinstance(cmap, Colormap): return cmap
-    try: return colormaps[cmap]
-    except (KeyError, TypeError, ValueError):
-        raise OptionError(f"unknown colormap {cmap!r}; use a matplotlib colormap name such as 'viridis', 'YlOrRd', "
-                          "'turbo', or a matplotlib Colormap.") from None
-
-def value_colors(values, cmap="viridis", vmin:float|None=None, vmax:float|None=None) -> np.ndarray:
-    "RGBA (k, 4) in [0, 1] for scalar `values` (k,): `cmap((values - vmin) / (vmax - vmin))`, clipped to [0, 1]; +inf gets the top colour."
-    try: v = np.asarray(values, dtype=np.float64).reshape(-1)
-    except (TypeError, ValueError) as e:
-        raise ShapeError(f"values must be a numeric array, got {type(values).__name__} ({e}).") from None
-    if np.isnan(v).any():
-        raise NonFiniteError(f"values has {int(np.isnan(v).sum())} NaN entries (first at {np.flatnonzero(np.isnan(v))[:5].tolist()}); "
-                             "a colour needs a number: fill or drop them first.")
-    lo, hi = color_limits(v, vmin, vmax)
-    t = np.clip((v - lo) / (hi - lo), 0.0, 1.0)
-    return _cmap(cmap)(t)
-
 def _per_element(a:np.ndarray, mesh:TriMesh, name:str) -> str:
     "'vertex' or 'face' from the first axis of `a`; ShapeError otherwise."
     if a.ndim >= 1 and a.shape[0] == mesh.n_vertices: return "vertex"
@@ -58,6 +39,7 @@ def _per_element(a:np.ndarray, mesh:TriMesh, name:str) -> str:
     raise ShapeError(f"{name} has shape {a.shape}, but the mesh has {mesh.n_vertices} vertices and {mesh.n_faces} faces: "
                      f"pass one entry per vertex ({mesh.n_vertices},) or per face ({mesh.n_faces},).")
 
+@takes_mesh
 def face_colors(mesh:TriMesh, values=None, colors=None, cmap="viridis", vmin:float|None=None, vmax:float|None=None,
                 color="#d9c9b0") -> np.ndarray:
     "Unshaded RGBA (m, 4) per face: `cmap` of the face-mean of scalar `values` (n,) or (m,), or the face-mean of `colors` (n, 3|4) or (m, 3|4), or `color`."
@@ -99,6 +81,7 @@ def _up_frame(up:str) -> np.ndarray:
     E = np.eye(3)
     return np.stack([E[i], s * E[j], s * E[k]])
 
+@takes_mesh
 def auto_view(mesh:TriMesh, up:str="z", elev:float=15.0, offset:float=30.0) -> tuple[float, float]:
     "(elev, azim) in degrees: look along the horizontal direction of least vertex spread (the widest silhouette), turned by `offset`."
     B = _up_frame(up)
@@ -108,6 +91,7 @@ def auto_view(mesh:TriMesh, up:str="z", elev:float=15.0, offset:float=30.0) -> t
     d = d * np.sign(d[np.argmax(np.abs(d))])
     return float(elev), float(np.degrees(np.arctan2(d[1], d[0])) + offset)
 
+@takes_mesh
 def view_frame(view=(15.0, -60.0), up:str="z", mesh:TriMesh|None=None) -> np.ndarray:
     "Camera rotation (3, 3): rows screen-right, screen-up and toward-the-camera, for `view` (elev, azim) in degrees, or 'auto' (needs `mesh`)."
     if isinstance(view, str) and view == "auto":
@@ -139,6 +123,7 @@ def _projected_aspect(mesh:TriMesh, R:np.ndarray) -> float:
     ext = np.ptp(P, axis=0)
     return float(ext[1] / ext[0]) if ext[0] > 0 else 1.0
 
+@takes_mesh
 def render_mesh(mesh:TriMesh, values=None, *, colors=None, ax=None, view="auto", up:str="z", cmap="viridis",
                 vmin:float|None=None, vmax:float|None=None, shading:float=0.7, color="#d9c9b0", title:str|None=None):
     "Draw `mesh` on `ax` (a new figure if None), coloured by scalar `values` (n,)|(m,) through `cmap`, or by RGB(A) `colors` (n|m, 3|4), Lambert-shaded; returns the Axes."
@@ -182,9 +167,10 @@ def save_figure(fig, path, dpi:int=110) -> Path:
     return path
 
 # %% ../nbs/06a_report.ipynb #bdb8c4c2
+@takes_mesh
 def errors_on_target(target:TriMesh, errors, gt) -> np.ndarray:
     "Per-target-vertex errors (n_t,): the largest error of the source vertices whose ground-truth image is each vertex; unreached vertices take their nearest reached vertex's value."
-    e = _as_errors(errors)
+    e = as_errors(errors)
     g = as_vertex_indices(gt, target.n_vertices, "gt", length=e.size)
     out = np.full(target.n_vertices, -np.inf)
     np.maximum.at(out, g, e)
@@ -201,13 +187,14 @@ def _named(x, what:str, check) -> dict:
         return {str(k): check(v, str(k)) for k, v in x.items()}
     return {"": check(x, "")}
 
+@takes_mesh
 def error_heatmap_figure(mesh:TriMesh, errors, path=None, title:str|None=None, vmax:float|None=0.25, cmap="YlOrRd",
                          view="auto", up:str="z", colorbar:bool=True, shading:float=0.6, dpi:int=110,
                          label:str="geodesic error / √area") -> Figure:
     "Figs. 7–8: `errors` (n,) — or a dict name -> errors for side-by-side panels on one scale — drawn on `mesh` (the source: errors are per source vertex); PNG at `path`."
     if not isinstance(mesh, TriMesh): raise OptionError(f"error_heatmap_figure draws on a TriMesh, got {type(mesh).__name__}.")
     def check(e, name):
-        e = _as_errors(e)
+        e = as_errors(e)
         if e.size != mesh.n_vertices:
             raise ShapeError(f"errors{' ' + repr(name) if name else ''} has {e.size} entries but the mesh has {mesh.n_vertices} vertices: "
                              "errors are per source vertex, draw them on the source (or map them with errors_on_target).")
@@ -223,7 +210,7 @@ def error_heatmap_figure(mesh:TriMesh, errors, path=None, title:str|None=None, v
         render_mesh(mesh, e, ax=ax, view=view, up=up, cmap=cmap, vmin=lo, vmax=hi, shading=shading,
                     title=f"{name}: mean {e.mean():.3f}" if name else None)
     if colorbar:
-        sm = ScalarMappable(Normalize(lo, hi), _cmap(cmap))
+        sm = ScalarMappable(Normalize(lo, hi), colormap(cmap))
         fig.colorbar(sm, ax=list(axes), shrink=0.8, extend="max", label=label)
     if title: fig.suptitle(title)
     if path is not None: save_figure(fig, path, dpi)
@@ -232,6 +219,7 @@ def error_heatmap_figure(mesh:TriMesh, errors, path=None, title:str|None=None, v
 # %% ../nbs/06a_report.ipynb #c326dd7b
 TEXTURE_UV = ("pca", "lbo")
 
+@takes_mesh
 def texture_uv(mesh:TriMesh, method:str="pca") -> np.ndarray:
     "UV coordinates (n, 2) for a procedural texture: the two leading principal coordinates ('pca') or φ1, φ2 of the LBO ('lbo'), on one scale, u in [0, 1]."
     if method not in TEXTURE_UV: raise OptionError(f"unknown uv method {method!r}; use one of {TEXTURE_UV}.")
@@ -251,8 +239,7 @@ def checkerboard(uv, n_checks:int=8, colors=None) -> np.ndarray:
     uv = np.asarray(uv, dtype=np.float64)
     if uv.ndim != 2 or uv.shape[1] != 2: raise ShapeError(f"uv must have shape (k, 2), got {uv.shape}.")
     if not np.isfinite(uv).all(): raise NonFiniteError("uv has NaN/inf entries; texture coordinates must be finite.")
-    if not (isinstance(n_checks, (int, np.integer)) and n_checks >= 1):
-        raise OptionError(f"n_checks must be a positive integer (checks per unit of u), got {n_checks!r}.")
+    as_count(n_checks, "n_checks", hint=" (checks per unit of u)")
     odd = (np.floor(uv[:, 0] * n_checks).astype(np.int64) + np.floor(uv[:, 1] * n_checks).astype(np.int64)) % 2 == 1
     if colors is not None:
         c = to_rgba_array(colors)[:, :3]
@@ -263,6 +250,7 @@ def checkerboard(uv, n_checks:int=8, colors=None) -> np.ndarray:
     tint = (1 - w) * colormaps["hsv"](0.8 * q[:, 0])[:, :3] + w
     return np.where(odd[:, None], 0.35 * tint, 0.25 + 0.75 * tint)
 
+@takes_mesh
 def target_to_source(target:TriMesh, p2p) -> np.ndarray:
     "Source vertex (n_t,) for each target vertex, from `p2p` (n_s,) source -> target: the lowest source index mapped onto it, or onto the nearest vertex hit by the map."
     p = as_vertex_indices(p2p, target.n_vertices, "p2p")
@@ -274,12 +262,14 @@ def target_to_source(target:TriMesh, p2p) -> np.ndarray:
         inv[miss] = first[cKDTree(target.vertices[hit]).query(target.vertices[miss])[1]]
     return inv
 
+@takes_mesh
 def texture_colors(mesh:TriMesh, uv, n_checks:int=8, colors=None, faces:bool=True) -> np.ndarray:
     "Checkerboard RGB of `mesh` from per-vertex `uv` (n, 2): per face at the mean corner UV (m, 3), or per vertex (n, 3)."
     uv = as_vertex_array(uv, mesh.n_vertices, "uv", ndim=2)
     if uv.shape[1] != 2: raise ShapeError(f"uv must have shape ({mesh.n_vertices}, 2), got {uv.shape}.")
     return checkerboard(uv[mesh.faces].mean(1) if faces else uv, n_checks, colors)
 
+@takes_mesh
 def texture_transfer(source:TriMesh, target:TriMesh, p2p, uv=None, n_checks:int=8, colors=None, faces:bool=True,
                      uv_method:str="pca") -> np.ndarray:
     "Fig. 6: the source's checkerboard (from `uv` (n_s, 2), else `texture_uv(source)`) pulled back to the target through `p2p` (n_s,) source -> target: RGB (m_t, 3) or (n_t, 3)."
@@ -287,6 +277,7 @@ def texture_transfer(source:TriMesh, target:TriMesh, p2p, uv=None, n_checks:int=
     uv = texture_uv(source, uv_method) if uv is None else as_vertex_array(uv, source.n_vertices, "uv", ndim=2)
     return texture_colors(target, uv[target_to_source(target, p)], n_checks, colors, faces)
 
+@takes_mesh
 def texture_figure(source:TriMesh, target:TriMesh, maps:dict, uv=None, path=None, n_checks:int=8, colors=None,
                    view="auto", target_view="auto", up:str="z", title:str|None=None, dpi:int=110, shading:float=0.6) -> Figure:
     "Fig. 6: the source's texture, then the target textured through each map of `maps` (name -> p2p (n_s,) source -> target), side by side."
@@ -321,13 +312,12 @@ def fmap_figure(C, titles=None, path=None, ncols:int|None=None, cmap="Blues", vm
         A.append(M)
     titles = [None] * len(A) if titles is None else list(titles)
     if len(titles) != len(A): raise ShapeError(f"{len(titles)} titles for {len(A)} functional maps; pass one title per map.")
-    ncols = len(A) if ncols is None else int(ncols)
-    if ncols < 1: raise OptionError(f"ncols must be >= 1, got {ncols}.")
+    ncols = len(A) if ncols is None else as_count(ncols, "ncols")
     nrows = -(-len(A) // ncols)
     top = max(float(M.max()) for M in A) if vmax is None else float(vmax)
     fig, axes = _new_figure(len(A), 1.0, width=2.8, extra=0.8, rows=nrows, cols=ncols)
     for ax, M, t in zip(axes, A, titles):
-        im = ax.imshow(M, cmap=_cmap(cmap), vmin=0, vmax=top if top > 0 else 1, interpolation="nearest")
+        im = ax.imshow(M, cmap=colormap(cmap), vmin=0, vmax=top if top > 0 else 1, interpolation="nearest")
         ax.set_xlabel("source coefficient", fontsize=8); ax.set_ylabel("target coefficient", fontsize=8)
         ax.tick_params(labelsize=7)
         if t: ax.set_title(str(t), fontsize=10)
@@ -337,9 +327,12 @@ def fmap_figure(C, titles=None, path=None, ncols:int|None=None, cmap="Blues", vm
     if path is not None: save_figure(fig, path, dpi)
     return fig
 
-_STYLES = (("ham", dict(color="tab:blue", marker="o")), ("lbo", dict(color="tab:green", marker="D")),
-           ("laplace", dict(color="tab:green", marker="D")), ("cmm", dict(color="tab:red", marker="s")),
-           ("compressed", dict(color="tab:red", marker="s")), ("ground", dict(color="black", marker="")))
+def _style(name:str, i:int) -> dict:
+    "The registry's style of the basis a curve is named after (by kind name or label), black for the ground truth."
+    n = str(name).lower()
+    if "ground" in n: return dict(color="black", marker="")
+    kind = next((b for b in BASES.values() if b.name in n or b.label.lower() in n), None)
+    return dict(kind.style) if kind is not None and kind.style else dict(color=f"C{i + 3}", marker="^")
 
 def _curve(v, name:str):
     "(thresholds, fractions) from a pair of arrays, or from raw errors (a 1-D array)."
@@ -363,7 +356,7 @@ def accuracy_figure(curves:dict, path=None, title:str|None=None, ax=None, dpi:in
         fig = Figure(figsize=(5, 3.6), layout="constrained"); FigureCanvasAgg(fig); ax = fig.subplots()
     for i, (name, v) in enumerate(curves.items()):
         th, fr = _curve(v, str(name))
-        style = next((s for k, s in _STYLES if k in str(name).lower()), dict(color=f"C{i + 3}", marker="^"))
+        style = _style(name, i)
         ax.plot(th, 100 * fr, label=str(name), markevery=max(1, th.size // 10), markersize=4, linewidth=1.5, **style)
     ax.set_xlabel(xlabel); ax.set_ylabel("% of correspondences"); ax.set_ylim(0, 101)
     ax.grid(alpha=0.3); ax.legend(loc="lower right")

@@ -10,7 +10,7 @@ import numpy as np
 from .errors import NonFiniteError, OptionError, ShapeError
 
 # %% auto #0
-__all__ = ['as_vertex_array', 'as_vertex_indices', 'as_p2p']
+__all__ = ['as_vertex_array', 'as_matrix', 'as_count', 'as_vertex_indices', 'as_p2p', 'as_errors']
 
 # %% ../nbs/00_validate.ipynb #6764134f
 def as_vertex_array(x, n:int, name:str="array", ndim:int|None=None, finite:bool=True) -> np.ndarray:
@@ -28,6 +28,27 @@ def as_vertex_array(x, n:int, name:str="array", ndim:int|None=None, finite:bool=
         raise NonFiniteError(f"{name} has NaN/inf at {bad.size} vertices (first: {bad[:5].tolist()}); "
                              "replace or remove them before calling fmhamil.")
     return a
+
+# %% ../nbs/00_validate.ipynb #b0a1c031
+def as_matrix(x, name:str, what:str="(n, d) array, one point per row") -> np.ndarray:
+    "`x` as a C-contiguous float64 2-D array, non-empty and finite; ShapeError / NonFiniteError saying what `x` should be."
+    try: a = np.ascontiguousarray(x, dtype=np.float64)
+    except (TypeError, ValueError) as e:
+        raise ShapeError(f"{name} must be a numeric {what}, got {type(x).__name__} ({e}).") from None
+    if a.ndim != 2 or 0 in a.shape: raise ShapeError(f"{name} must be a non-empty 2-D {what}; got shape {a.shape}.")
+    if not np.isfinite(a).all():
+        bad = np.flatnonzero(~np.isfinite(a).all(1))
+        raise NonFiniteError(f"{name} has NaN/inf in {bad.size} rows (first: {bad[:5].tolist()}); remove or replace them.")
+    return a
+
+# %% ../nbs/00_validate.ipynb #b0a1c021
+def as_count(v, name:str, low:int=1, high:int|None=None, hint:str="", error=OptionError) -> int:
+    "`v` as an int in low..high (high None: no upper bound); otherwise `error` (OptionError by default) saying so, with `hint`."
+    ok = isinstance(v, (int, np.integer)) and not isinstance(v, bool) and v >= low and (high is None or v <= high)
+    if not ok:
+        span = f"in {low}..{high}" if high is not None else "a positive integer" if low == 1 else f"an integer >= {low}"
+        raise error(f"{name} must be {'an integer ' if high is not None else ''}{span}{hint}, got {v!r}.")
+    return int(v)
 
 # %% ../nbs/00_validate.ipynb #4451b0c9
 def _index_array(x, name:str) -> np.ndarray:
@@ -79,3 +100,15 @@ def as_p2p(p2p, n_source:int, n_target:int, name:str="gt", source:str="source", 
         raise ShapeError(f"{name} holds target indices in [{lo}, {hi}] but the {target} has {n_target} vertices "
                          f"(valid: 0..{n_target - 1}).{hint}")
     return a
+
+# %% ../nbs/00_validate.ipynb #b0a1c011
+def as_errors(errors) -> np.ndarray:
+    "`errors` as a non-empty float64 vector of non-negative values (inf allowed: disconnected pairs)."
+    try: e = np.asarray(errors, dtype=np.float64).reshape(-1)
+    except (TypeError, ValueError) as ex:
+        raise ShapeError(f"errors must be a numeric array (one error per source vertex), got {type(errors).__name__} ({ex}).") from None
+    if e.size == 0: raise ShapeError("errors is empty: pass one error per source vertex (geodesic_error's result).")
+    if np.isnan(e).any():
+        raise NonFiniteError(f"errors has {int(np.isnan(e).sum())} NaN entries; compute them with geodesic_error.")
+    if (e < 0).any(): raise OptionError("errors must be >= 0 (they are distances); did you pass a signed difference?")
+    return e

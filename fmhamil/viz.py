@@ -16,17 +16,20 @@ from matplotlib.colors import Colormap
 
 from .errors import NonFiniteError, OptionError, ShapeError
 from .validate import as_vertex_array
-from .mesh import TriMesh, vertex_normals
+from .mesh import TriMesh, takes_mesh, vertex_normals
 
 # %% auto #0
-__all__ = ['color_limits', 'scalar_colors', 'colorbar_html', 'look_at_quaternion', 'camera_for', 'MeshView', 'ViewRow']
+__all__ = ['colormap', 'color_limits', 'value_colors', 'scalar_colors', 'colorbar_html', 'look_at_quaternion', 'camera_for',
+           'MeshView', 'ViewRow']
 
 # %% ../nbs/01a_viz.ipynb #b1442210
-def _colormap(cmap) -> Colormap:
+def colormap(cmap) -> Colormap:
+    "A matplotlib colormap from a name or a `Colormap`; OptionError for an unknown name."
     if isinstance(cmap, Colormap): return cmap
     try: return colormaps[cmap]
     except (KeyError, TypeError, ValueError):
-        raise OptionError(f"unknown colormap {cmap!r}; use a matplotlib colormap name such as 'viridis', 'YlOrRd', 'RdBu_r'.") from None
+        raise OptionError(f"unknown colormap {cmap!r}; use a matplotlib colormap name such as 'viridis', 'YlOrRd', "
+                          "'RdBu_r', or a matplotlib Colormap.") from None
 
 def color_limits(values, vmin:float|None=None, vmax:float|None=None, symmetric:bool=False) -> tuple[float, float]:
     "(vmin, vmax): the given ones or the range of the finite `values` ((-m, m) with m = max |v| when `symmetric`); a constant gets a unit interval."
@@ -45,19 +48,24 @@ def color_limits(values, vmin:float|None=None, vmax:float|None=None, symmetric:b
         else: raise OptionError(f"vmin ({lo}) must be smaller than vmax ({hi}); pass an interval of colour values.")
     return lo, hi
 
-def scalar_colors(values, cmap="viridis", vmin:float|None=None, vmax:float|None=None) -> np.ndarray:
-    "float32 RGB (k, 3) of scalar `values` (k,): `cmap((v - vmin)/(vmax - vmin))` clipped to [0, 1]; +inf takes the top colour."
+def value_colors(values, cmap="viridis", vmin:float|None=None, vmax:float|None=None) -> np.ndarray:
+    "RGBA (k, 4) in [0, 1] for scalar `values` (k,): `cmap((values - vmin) / (vmax - vmin))`, clipped to [0, 1]; +inf gets the top colour."
     try: v = np.asarray(values, dtype=np.float64).reshape(-1)
     except (TypeError, ValueError) as e:
-        raise ShapeError(f"values must be numeric, got {type(values).__name__} ({e}).") from None
-    if np.isnan(v).any(): raise NonFiniteError(f"values has {int(np.isnan(v).sum())} NaN entries; a colour needs a number.")
+        raise ShapeError(f"values must be a numeric array, got {type(values).__name__} ({e}).") from None
+    if np.isnan(v).any():
+        raise NonFiniteError(f"values has {int(np.isnan(v).sum())} NaN entries (first at {np.flatnonzero(np.isnan(v))[:5].tolist()}); "
+                             "a colour needs a number: fill or drop them first.")
     lo, hi = color_limits(v, vmin, vmax)
-    t = np.clip((v - lo) / (hi - lo), 0.0, 1.0)
-    return _colormap(cmap)(t)[:, :3].astype(np.float32)
+    return colormap(cmap)(np.clip((v - lo) / (hi - lo), 0.0, 1.0))
+
+def scalar_colors(values, cmap="viridis", vmin:float|None=None, vmax:float|None=None) -> np.ndarray:
+    "float32 RGB (k, 3) of scalar `values` (k,), as `value_colors` maps them (the 3D views' buffers)."
+    return value_colors(values, cmap, vmin, vmax)[:, :3].astype(np.float32)
 
 def colorbar_html(cmap="viridis", vmin:float=0.0, vmax:float=1.0, label:str="", width:int=300, n:int=16) -> str:
     "HTML of a horizontal colour bar: a CSS gradient of `n` stops of `cmap`, with `vmin`, `label`, `vmax` under it."
-    c = (_colormap(cmap)(np.linspace(0, 1, n))[:, :3] * 255).round().astype(int)
+    c = (colormap(cmap)(np.linspace(0, 1, n))[:, :3] * 255).round().astype(int)
     stops = ", ".join(f"rgb({r},{g},{b}) {100 * i / (n - 1):.1f}%" for i, (r, g, b) in enumerate(c))
     return (f'<div class="fmhamil-colorbar" style="width:{width}px;font:11px sans-serif">'
             f'<div style="height:12px;background:linear-gradient(to right, {stops});border:1px solid #888"></div>'
@@ -131,6 +139,7 @@ def _copy_camera(cam:p3.PerspectiveCamera) -> p3.PerspectiveCamera:
 class MeshView:
     "A pythreejs view of `mesh` coloured by `values` (n,) through `cmap` (or by RGB `colors` (n, 3)), with a colour bar; `.widget` displays it."
     # `camera` becomes a child of this view's scene: give each view its own (see `ViewRow` for views that turn together)
+    @takes_mesh
     def __init__(self, mesh:TriMesh, values=None, colors=None, cmap="viridis", vmin:float|None=None, vmax:float|None=None,
                  symmetric:bool=False, label:str="", title:str="", camera:p3.PerspectiveCamera|None=None, up:str="z",
                  width:int=320, height:int=320, colorbar:bool=True, background:str="white"):

@@ -15,7 +15,7 @@ from .basis import POTENTIALS, Basis, ReducedHamiltonian, hamiltonian_basis, lbo
 from .errors import OptionError, ShapeError
 from .validate import as_vertex_array
 from .evaluation import accuracy_curve, geodesic_error
-from .mesh import TriMesh, total_area
+from .mesh import TriMesh, takes_mesh, total_area
 from .report import accuracy_figure, figure_png, fmap_figure, texture_colors, texture_transfer, texture_uv
 from .viz import MeshView, ViewRow, scalar_colors
 
@@ -29,6 +29,7 @@ def _symmetric_limits(f) -> tuple[float, float]:
 
 class BasisExplorer:
     "LBO vs Hamiltonian eigenfunctions of `mesh` side by side, with index, μ (instant reduced preview, exact on demand) and potential controls."
+    @takes_mesh
     def __init__(self, mesh:TriMesh, k:int=50, m:int=200, mu:float=5000.0, potential:str="gaussian", index:int=1,
                  mu_range=(0.0, 5.0), auto_exact:bool=False, settle:float=0.8, cache=None, width:int=280, height:int=280):
         if not 1 <= k <= m: raise OptionError(f"need 1 <= k <= m, got k={k}, m={m}.")
@@ -103,6 +104,7 @@ class BasisExplorer:
 # %% ../nbs/06b_widgets.ipynb #e3e97b86
 class Reconstruction:
     "`mesh` rebuilt from the first k functions of each basis of `bases` (name -> Basis), coloured by the per-vertex error; a k slider."
+    @takes_mesh
     def __init__(self, mesh:TriMesh, bases:dict, k:int=20, vmax:float|None=None, cmap="YlOrRd", width:int=300, height:int=300):
         if not isinstance(bases, dict) or not bases: raise OptionError("bases must be a non-empty dict name -> Basis.")
         for name, B in bases.items():
@@ -143,6 +145,7 @@ class Reconstruction:
 # %% ../nbs/06b_widgets.ipynb #a4bdc7e4
 class ErrorHeatmap:
     "Geodesic errors (name -> (n_source,)) of maps drawn on `mesh` (the source), a map toggle, a threshold slider and the accuracy curves."
+    @takes_mesh
     def __init__(self, mesh:TriMesh, errors:dict, threshold:float=0.1, max_threshold:float=0.25, cmap="YlOrRd",
                  width:int=360, height:int=360):
         if not isinstance(errors, dict) or not errors: raise OptionError("errors must be a non-empty dict name -> errors (n_source,).")
@@ -214,6 +217,7 @@ class FmapView:
 # %% ../nbs/06b_widgets.ipynb #f77d71e4
 class TextureView:
     "The source textured with a checkerboard and the target textured through each map of `maps` (name -> p2p source -> target)."
+    @takes_mesh
     def __init__(self, source:TriMesh, target:TriMesh, maps:dict, n_checks:int=8, uv=None, width:int=300, height:int=300):
         if not isinstance(maps, dict) or not maps: raise OptionError("maps must be a non-empty dict name -> p2p (n_source,).")
         self.source, self.target, self.maps = source, target, {str(n): np.asarray(p) for n, p in maps.items()}

@@ -1,9 +1,11 @@
-"""Spectral bases: exactness (residuals, orthonormality, known spectra), bounds, invariances, cache."""
+"""Spectral bases and what they stand on (fmhamil.cholmod, fmhamil.eigen, fmhamil.cache): exactness (residuals,
+orthonormality, known spectra), bounds, invariances, cache, the CHOLMOD binding and its fallback."""
 import numpy as np
 import pytest
 
-from fmhamil.basis import (Basis, ReducedHamiltonian, eigensolve, hamiltonian_basis, hamiltonian_potential,
-                           lbo_basis, participation, principal_angles)
+from fmhamil.basis import (Basis, ReducedHamiltonian, hamiltonian_basis, hamiltonian_potential, lbo_basis,
+                           participation, principal_angles)
+from fmhamil.eigen import eigensolve
 from fmhamil.errors import ConvergenceError, FmhamilError, OptionError, ShapeError
 from fmhamil.mesh import TriMesh, icosphere, load_mesh, normalize_unit_area, torus
 from fmhamil.operators import mass, stiffness
@@ -227,14 +229,14 @@ def test_cholmod_warnings_dropped_other_output_kept():
     import subprocess, sys, textwrap
     code = textwrap.dedent("""
         import threading, time, scipy.sparse as sp
-        from fmhamil.basis import _spd_solver, _quiet_c_output
+        from fmhamil.cholmod import quiet_c_output, spd_solver
         from fmhamil.errors import ConvergenceError
         def other():
             for i in range(5): print(f"other thread line {i}", flush=True); time.sleep(0.01)
         t = threading.Thread(target=other)
-        with _quiet_c_output():                      # nested windows in one thread do not deadlock
+        with quiet_c_output():                       # nested windows in one thread do not deadlock
             t.start()
-            try: _spd_solver(sp.diags([1.0, -1.0, 2.0]))
+            try: spd_solver(sp.diags([1.0, -1.0, 2.0]))
             except ConvergenceError as e: print("ours:", e, flush=True)
             t.join()
         print("after", flush=True)
@@ -249,26 +251,26 @@ def test_cholmod_warnings_dropped_other_output_kept():
 def test_cholmod_split_solves_equal_one_thread_and_cholespy():
     "The direct CHOLMOD solve gives the same columns whether a block is split over two threads or not, and matches cholespy's interface."
     import scipy.sparse as sp
-    import fmhamil.basis as fb
+    import fmhamil.cholmod as fc
     from fmhamil.parallel import serial
-    if fb._cholmod_lib() is None: pytest.skip("CHOLMOD is not callable directly here (the cholespy fallback is in use)")
+    if fc._cholmod_lib() is None: pytest.skip("CHOLMOD is not callable directly here (the cholespy fallback is in use)")
     m = icosphere(4)
     from fmhamil.operators import mass, stiffness
     M = sp.csr_matrix(stiffness(m) + sp.diags(mass(m)))
     B = np.random.default_rng(0).standard_normal((m.n_vertices, 7))
-    solve, backend = fb._spd_solver(M)
+    solve, backend = fc.spd_solver(M)
     X = solve(B)
     with serial(): Xs = solve(B)
     assert backend == "cholmod" and np.array_equal(X, Xs)
     assert np.abs(M @ X - B).max() < 1e-9 * np.abs(B).max()
     assert np.allclose(solve(B, 2), solve(solve(B)), rtol=0, atol=1e-12 * np.abs(solve(solve(B))).max())
     assert np.allclose(solve(B[:, 0]), X[:, 0], rtol=0, atol=1e-13 * np.abs(X).max())
-    state = dict(fb._cm_state)
+    state = dict(fc._cm_state)
     try:
-        fb._cm_state.update(tried=True, lib=None)                 # as if the library had another layout: cholespy's API
-        solve2, backend2 = fb._spd_solver(M)
+        fc._cm_state.update(tried=True, lib=None)                 # as if the library had another layout: cholespy's API
+        solve2, backend2 = fc.spd_solver(M)
         assert backend2 == "cholmod" and np.abs(solve2(B) - X).max() < 1e-10 * np.abs(X).max()
-        with pytest.raises(ConvergenceError, match="not positive definite"): fb._spd_solver(sp.diags([1.0, -1.0, 2.0]))
+        with pytest.raises(ConvergenceError, match="not positive definite"): fc.spd_solver(sp.diags([1.0, -1.0, 2.0]))
     finally:
-        fb._cm_state.update(state)
-    with pytest.raises(ConvergenceError, match="not positive definite"): fb._spd_solver(sp.diags([1.0, -1.0, 2.0]))
+        fc._cm_state.update(state)
+    with pytest.raises(ConvergenceError, match="not positive definite"): fc.spd_solver(sp.diags([1.0, -1.0, 2.0]))

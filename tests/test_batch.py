@@ -24,7 +24,7 @@ from fmhamil.datasets import PairSpec, collection_pairs, intra_class_pairs, mesh
 from fmhamil.cli import main
 from fmhamil.errors import OptionError
 from fmhamil.evaluation import geodesic_error, summary
-from fmhamil.match import match
+from fmhamil.pipeline import match
 from fmhamil.mesh import load_mesh
 
 OPTS = dict(refine="none")

@@ -15,7 +15,7 @@ import pytest
 from fmhamil.cli import main, read_map
 from fmhamil.data import synthetic_pair
 from fmhamil.errors import ConvergenceError
-from fmhamil.match import PROTOCOLS
+from fmhamil.pipeline import PRESETS
 from fmhamil.mesh import TriMesh, icosphere, save_mesh
 
 EXE = str(Path(sys.executable).with_name("fmhamil"))
@@ -123,8 +123,8 @@ def test_match_writes_map_and_summary(files, matched):
     assert all(stored[k] == matched[k] for k in SUMMARY_KEYS)
     assert stored["ground_truth"] == str(files["gt_txt"]) and stored["protocol"] == "default"
     assert 0 <= matched["at_0.05"] <= matched["at_0.1"] <= matched["at_0.25"] <= 1
-    pre = PROTOCOLS["default"]
-    assert z["C"].shape == (pre["k_final"],) * 2 and z["C_init"].shape == (pre["k"],) * 2   # the default preset: fit, then ZoomOut
+    pre = PRESETS["default"]
+    assert z["C"].shape == (pre.k_final,) * 2 and z["C_init"].shape == (pre.k,) * 2   # the default preset: fit, then ZoomOut
     assert np.array_equal(np.loadtxt(d / "m.txt", dtype=np.int64), p2p)          # --txt: one index per line, same map
     assert len((d / "m.txt").read_text().split("\n")) == p2p.size + 1
 
@@ -231,8 +231,7 @@ def _bad_inputs(files, d):
         (["evaluate", S, T, M, "--gt", d / "nosuch.txt"], "ground-truth map file not found"),
         (["evaluate", S, T, d / "map.mat"], "cannot read map indices"),
         (["match", S, T, "-o", d / "x.npz", "-k", "200", "--k-final", "150"], "k_final = 150 is smaller than k = 200"),
-        (["match", S, T, "-o", d / "x.npz", "--basis", "hamiltonian", "--potential", "heat", "-k", "5", "--k-final", "5"],
-         "unknown potential"),
+
     ]
 
 
@@ -248,15 +247,17 @@ def test_bad_inputs_one_line_exit_2(files, matched, tmp_path):
 def test_usage_errors_exit_2(files):
     for argv in (["match", files["src"], files["tgt"]],                           # -o is required
                  ["match", files["src"], files["tgt"], "-o", "x.npz", "--basis", "heat"],
-                 ["evaluate", files["src"]], ["table1", "-k", "0"], ["nosuch"]):
+                 ["evaluate", files["src"]], ["table1", "-k", "0"], ["nosuch"],
+                 ["match", files["src"], files["tgt"], "-o", "x.npz", "--potential", "heat"],     # choices come from MatchOptions
+                 ["match", files["src"], files["tgt"], "-o", "x.npz", "--alpha", "-1"]):
         rc, out, err = call(*argv)
         assert rc == 2 and "error:" in err and "Traceback" not in err, (argv, err)
 
 
 def test_solver_failure_exit_3(files, tmp_path, monkeypatch):
-    import fmhamil.match
+    import fmhamil.pipeline
     def fail(*a, **k): raise ConvergenceError("ADMM did not converge in 2 iterations")
-    monkeypatch.setattr(fmhamil.match, "match", fail)
+    monkeypatch.setattr(fmhamil.pipeline, "match", fail)
     rc, out, err = call("match", files["src"], files["tgt"], "-o", tmp_path / "x.npz")
     assert rc == 3 and "solver failed" in err and len(err.strip().splitlines()) == 1
 

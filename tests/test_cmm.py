@@ -117,4 +117,4 @@ def test_bad_arguments(sphere):
     with pytest.raises(ShapeError, match="init"): cmm_basis(sphere, 4, init=np.ones((10, 4)))
     with pytest.raises(ValueError, match="mu"): cmm_basis(sphere, 4, "big")
     lonely = TriMesh(np.vstack([sphere.vertices, [[5.0, 5, 5]]]), sphere.faces)   # one vertex in no face
-    with pytest.raises(UnreferencedVertexError, match="clean"): cmm_basis(lonely, 4)
+    with pytest.raises(UnreferencedVertexError, match="prepare_mesh"): cmm_basis(lonely, 4)

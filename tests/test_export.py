@@ -33,3 +33,10 @@ def test_notebooks_are_clean():
                 assert c.get("execution_count") is None, f"{nb.name}: run nbdev_clean (execution counts)"
                 big = sum(len(json.dumps(o)) for o in c.get("outputs", []))
                 assert big < 200_000, f"{nb.name}: a cell keeps {big} bytes of output; clear it (nbdev_clean)"
+
+
+def test_readme_is_made_from_the_index_notebook():
+    "README.md is nbs/index.ipynb rendered by fmhamil.docs (one source); regenerate it with `fmhamil-docs --readme`."
+    from fmhamil.docs import readme_markdown
+    assert (ROOT / "README.md").read_text(encoding="utf-8") == readme_markdown(ROOT / "nbs" / "index.ipynb"), \
+        "README.md differs from nbs/index.ipynb: edit the notebook and run `.venv/bin/fmhamil-docs --readme`"

@@ -89,7 +89,7 @@ def test_orientation_needs_consistent_normals(wolf):
     pair, Bs, _, Fs, _, _ = wolf
     F = pair.source.faces.copy(); F[0] = F[0, ::-1]
     bad = TriMesh(pair.source.vertices, F)
-    with pytest.raises(NonManifoldError, match="clean"):
+    with pytest.raises(NonManifoldError, match="prepare_mesh"):
         orientation_operators(bad, Basis(Bs.vectors, Bs.values, Bs.mass), Fs[:, :2])
 
 
@@ -242,7 +242,7 @@ def test_bad_inputs_raise_fmhamil_errors(wolf):
         (ShapeError, "descriptors", lambda: FMapProblem(None, None, Bs, Bt, Fs, Ft[:, :5])),
         (ShapeError, "vertices", lambda: FMapProblem(None, None, Bs, Bt, Fs[:50], Ft)),
         (NonFiniteError, "NaN", lambda: FMapProblem(None, None, Bs, Bt, nan, Ft)),
-        (ShapeError, "k = 31", lambda: FMapProblem(None, None, Bs, Bt, Fs, Ft, k_t=31)),
+        (ShapeError, "got 31", lambda: FMapProblem(None, None, Bs, Bt, Fs, Ft, k_t=31)),
         (ShapeError, "not the mesh", lambda: FMapProblem(pair.target, pair.target, Bs, Bt, Fs, Ft)),
         (ShapeError, "Basis", lambda: FMapProblem(None, None, Bs.vectors, Bt, Fs, Ft)),
         (OptionError, "meshes", lambda: fmap_energy(np.eye(K), FMapProblem(None, None, Bs, Bt, Fs, Ft), w_orient=1.0)),

@@ -251,6 +251,6 @@ def test_errors():
     # an unreferenced vertex has zero mass: L cannot be formed, and the message says what to do
     U = TriMesh(np.vstack([S.vertices, [[5, 5, 5]]]), S.faces)
     assert mass(U)[-1] == 0 and np.abs(stiffness(U)[-1]).max() == 0
-    with pytest.raises(UnreferencedVertexError, match="remove them") as e:
+    with pytest.raises(UnreferencedVertexError, match="prepare_mesh") as e:
         laplacian(U)
     assert isinstance(e.value, FmhamilError) and "[42]" in str(e.value)

@@ -10,7 +10,7 @@ import scipy.linalg as sla
 
 from fmhamil.data import permute_vertices
 from fmhamil.mesh import adjacency_matrix
-from fmhamil.pointmap import (SEED_TARGETS, _Sampled, _knn_method, fmap_to_p2p, icp_refine, knn, local_nn, p2p_to_fmap,
+from fmhamil.pointmap import (_SEED_TARGETS, _Sampled, _knn_method, fmap_to_p2p, icp_refine, knn, local_nn, p2p_to_fmap,
                               zoomout)
 
 K = 50
@@ -149,7 +149,7 @@ def test_knn_auto_rule():
 def test_knn_bad_inputs():
     X = np.zeros((4, 3))
     with pytest.raises(ShapeError, match="same space"): knn(X, np.zeros((5, 2)))
-    with pytest.raises(ShapeError, match="2-D array"): knn(np.zeros(3), X)
+    with pytest.raises(ShapeError, match="2-D"): knn(np.zeros(3), X)
     with pytest.raises(ShapeError, match="non-empty"): knn(X, np.zeros((0, 3)))
     with pytest.raises(ShapeError, match="numeric"): knn([["a", "b", "c"]], X)
     with pytest.raises(NonFiniteError, match="NaN/inf in 1 rows"): knn(X, np.array([[0, 0, np.nan]]))
@@ -429,7 +429,7 @@ def test_zoomout_walks_reach_every_target(wolf, zoom):
     _, pw, info = zoomout(zoom["C20"], Bs, Bt, K, samples=1000, target_mesh=tgt)
     _, ps, _ = zoomout(zoom["C20"], Bs, Bt, K, samples=1000)
     # measured (seeds 0, 1, 2): walks 0.0094 / 0.0093 / 0.0088, target samples 0.0104 / 0.0139 / 0.0100, exact 0.0084
-    assert info["walks"] and info["n_source_samples"] == 1000 and info["n_target_samples"] == SEED_TARGETS
+    assert info["walks"] and info["n_source_samples"] == 1000 and info["n_target_samples"] == _SEED_TARGETS
     assert err(pw, gt, tgt) < 1.25 * err(pe, gt, tgt)
     assert err(pw, gt, tgt) < err(ps, gt, tgt)
     assert len(info["changed"]) == K - 20 - 1 and info["sizes"] == list(range(21, K + 1))

@@ -133,7 +133,7 @@ def test_render_shading_is_lambert(sphere):
 
 def test_render_bad_input(sphere):
     with pytest.raises(OptionError): render_mesh(sphere, shading=-0.1)
-    with pytest.raises(OptionError): render_mesh(sphere.vertices)
+    with pytest.raises(ShapeError, match="TriMesh"): render_mesh(sphere.vertices)      # neither a mesh nor (V, F)
     with pytest.raises(ShapeError): render_mesh(sphere, np.zeros(3))
     with pytest.raises(FmhamilError): render_mesh(sphere, view="side")
 

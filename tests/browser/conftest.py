@@ -96,3 +96,15 @@ def lab(tmp_path_factory):
         try: proc.wait(20)
         except subprocess.TimeoutExpired: proc.kill()
         log.close()
+
+
+SITE_CHAPTERS = ["00_errors", "01a_viz", "10_getting_started"]   # a plain chapter, one with a few 3D views, the tutorial
+
+
+@pytest.fixture(scope="session")
+def site(tmp_path_factory):
+    "The documentation site of SITE_CHAPTERS (fmhamil.docs.build_site: executed in scratch copies, widget JavaScript from npm, local)."
+    from fmhamil.docs import build_site
+    out = tmp_path_factory.mktemp("site")
+    build_site(out, SITE_CHAPTERS, nbs=REPO / "nbs")
+    return out

@@ -1,4 +1,4 @@
-"""End-to-end matching (fmhamil.match): identity, invariance to vertex order, accuracy bounds, I/O, errors, orientation."""
+"""End-to-end matching (fmhamil.match, chapter pipeline): identity, invariance to vertex order, accuracy bounds, I/O, errors, orientation."""
 import numpy as np
 import pytest
 
@@ -6,8 +6,8 @@ from fmhamil.basis import lbo_basis
 from fmhamil.data import inverse_permutation, load_pair, permute_vertices, synthetic_pair
 from fmhamil.evaluation import geodesic_error
 from fmhamil.errors import FmhamilError, NonFiniteError, OptionError, ShapeError
-import fmhamil.match as fm
-from fmhamil.match import Correspondence, match, orientation_score, score_faces
+import fmhamil.pipeline as fm
+from fmhamil.pipeline import PRESETS, Correspondence, MatchOptions, match, orientation_score, score_faces
 from fmhamil.mesh import icosphere, total_area
 
 
@@ -82,7 +82,7 @@ def test_bad_inputs():
     F = np.ones((S.n_vertices, 5)); F[3, 2] = np.nan
     with pytest.raises(NonFiniteError, match="NaN"):
         match(S, S, k=10, refine="none", orientation="none", descriptors=(F, np.ones((S.n_vertices, 5))))
-    with pytest.raises(ShapeError, match="needs 20"):
+    with pytest.raises(ShapeError, match="20 are needed"):
         match(S, S, k=20, refine="none", basis_source=B, basis_target=B)
     with pytest.raises(ShapeError, match="vertices"):
         match(S, S, k=5000, refine="icp", cache=False)
@@ -132,13 +132,13 @@ def test_sampled_orientation_score_agrees_with_the_full_one(pair, default_result
 def test_selection_on_a_face_sample_and_its_fallback(pair, default_result, monkeypatch):
     "Scoring a sample of the faces (and falling back to every face when the sample is not decisive) keeps the choice."
     info = default_result.info
-    assert info["orientation_faces"] == pair.source.n_faces       # a small mesh: every face (SELECT_FACES = 4000)
-    monkeypatch.setattr(fm, "SELECT_FACES", 800)
+    assert info["orientation_faces"] == pair.source.n_faces       # a small mesh: every face (_SELECT_FACES = 4000)
+    monkeypatch.setattr(fm, "_SELECT_FACES", 800)
     r = match(pair.source, pair.target, cache=False)
     assert r.info["orientation_faces"] == 800 and r.info["chosen"] == info["chosen"]
     assert np.array_equal(r.p2p, default_result.p2p)
     assert np.sign(r.info["orientation_scores"]).tolist() == np.sign(info["orientation_scores"]).tolist()
-    monkeypatch.setattr(fm, "SELECT_GAP", 10.0)                   # never decisive: recomputed on every face
+    monkeypatch.setattr(fm, "_SELECT_GAP", 10.0)                   # never decisive: recomputed on every face
     r = match(pair.source, pair.target, cache=False)
     assert r.info["orientation_faces"] == pair.source.n_faces
     assert np.allclose(r.info["orientation_scores"], info["orientation_scores"], atol=1e-12)
@@ -169,13 +169,12 @@ def test_side_by_side_equals_serial(pair, monkeypatch):
 
 def test_zoomout_starts_from_the_leading_block(pair, default_result):
     "k_start picks the leading block of the fitted map that ZoomOut grows; any k_start >= k means the whole map."
-    from fmhamil.match import PROTOCOLS
     from fmhamil.pointmap import zoomout
-    p = PROTOCOLS["default"]
+    p = PRESETS["default"]
     Bs, Bt, C0 = default_result.basis_source, default_result.basis_target, default_result.C_init
-    assert C0.shape == (p["k"], p["k"]) and p["k_start"] < p["k"]
-    ks = p["k_start"]
-    C, T, _ = zoomout(C0[:ks, :ks], Bs, Bt, p["k_final"], step=p["step"], samples=p["samples"], target_mesh=pair.target)
+    assert C0.shape == (p.k, p.k) and p.k_start < p.k
+    ks = p.k_start
+    C, T, _ = zoomout(C0[:ks, :ks], Bs, Bt, p.k_final, step=p.step, samples=p.samples, target_mesh=pair.target)
     assert np.array_equal(T, default_result.p2p) and np.allclose(C, default_result.C)
-    whole = [match(pair.source, pair.target, k_start=v, basis_source=Bs, basis_target=Bt).p2p for v in (p["k"], 999)]
+    whole = [match(pair.source, pair.target, k_start=v, basis_source=Bs, basis_target=Bt).p2p for v in (p.k, 999)]
     assert np.array_equal(*whole)

@@ -11,7 +11,7 @@ import pytest
 from fmhamil.cli import main
 from fmhamil.errors import OptionError
 from fmhamil.evaluation import THRESHOLDS
-from fmhamil.table1 import PAPER_TABLE1, TABLE_BASES, TABLE_PROTOCOLS, estimate_seconds, table1
+from fmhamil.paper import PAPER_TABLE1, TABLE_BASES, TABLE_PROTOCOLS, estimate_seconds, table1
 
 PAPER = Path(__file__).resolve().parents[2] / "shared" / "paper" / "detail-preserving-correspondence.txt"
 
