@@ -16,7 +16,7 @@ interpreter, the meshes and the run) is its own and no cache is shared. Librarie
   come from Correspondence.timings; 'operators' is the time to build the unit-area meshes' W and A of both shapes,
   measured once before match (match builds them again inside its bases stage, where the two shapes now run side
   by side, so the eigen-solve times of Basis.info no longer add up to the stage), 'bases' the bases stage less
-  that, and 'orientation' the choice between the preserving and the mirror candidate.
+  that, and 'select' the choice of the start (many starts scored by coverage: fmhamil.starts).
 * pyFM, on the same vertex/face arrays (TriMesh(..., area_normalize=True, center=True)). pyFM's point map goes from
   its second mesh to its first, so a source -> target map is FunctionalMapping(target, source).get_p2p(FM) (checked
   on the synthetic pair: the other order scores like a random map). w_orient = 1 in both settings:
@@ -50,7 +50,7 @@ import numpy as np
 
 HERE = Path(__file__).resolve()
 ROOT = HERE.parent.parent
-STAGES = ("operators", "bases", "descriptors", "fit", "orientation", "refine", "conversion")
+STAGES = ("operators", "bases", "descriptors", "fit", "select", "refine", "conversion")
 DEFAULT_PAIRS = "wolf,faust,david,synthetic5000,synthetic50000,synthetic200000"
 PYFM_SETTINGS = {
     "readme": dict(k_process=200, k_descr=128, n_descr=100, subsample_step=2, K=30,
@@ -137,7 +137,7 @@ def run_fmhamil(source, target, gt) -> dict:
     wall, cpu = time.perf_counter() - t0, time.process_time() - c0
     T = dict(corr.timings)
     st = dict(operators=ops, bases=max(T["bases"] - ops, 0.0), descriptors=T["descriptors"], fit=T["fit"],
-              orientation=T.get("orientation", 0.0), refine=T["refine"], conversion=T["conversion"])
+              select=T.get("select", 0.0), refine=T["refine"], conversion=T["conversion"])
     out = dict(stages=st, total=sum(st.values()), cpu_total=cpu, wall_match=wall, peak_rss_match_mb=rss_mb(),
                info=dict(chosen=corr.info.get("chosen"), k_basis=corr.params.get("k_basis"),
                          solver_iterations=corr.info.get("solver", {}).get("iterations"),
@@ -172,7 +172,7 @@ def run_pyfm(source, target, gt, setting: str) -> dict:
     t0 = time.perf_counter()
     model.fit(K=s["K"], **s["weights"])
     st["fit"] = time.perf_counter() - t0
-    st["orientation"] = 0.0                    # pyFM takes the orientation term's sign as given (preserving)
+    st["select"] = 0.0                         # pyFM fits once, with the orientation term's sign as given (preserving)
     t0 = time.perf_counter()
     FM = model.zoomout_refine(nit=s["nit"], step=s["step"])
     st["refine"] = time.perf_counter() - t0

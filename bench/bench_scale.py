@@ -12,7 +12,7 @@ an .npz under --work. Each (n, repeat) runs in a fresh subprocess (own peak memo
   bases        fmhamil.basis.lbo_basis(mesh, k, cache=False), both meshes one after the other (match runs them side by
                side since 00b_parallel; this includes its own W, A; 'eigen' is
                the eigen-solve alone, Basis.info factor_time + solve_time)
-  descriptors, fit, orientation, refine, conversion
+  descriptors, fit, select, refine, conversion
                Correspondence.timings of match(source, target, basis_source=Bs, basis_target=Bt)
   evaluation   fmhamil.evaluation.geodesic_error(target, p2p, gt) (+ summary: mean error, % within 0.1)
 
@@ -37,9 +37,9 @@ HERE = Path(__file__).resolve()
 sys.path.insert(0, str(HERE.parent))
 from bench_pyfm import git_state, prepare_synthetic, rss_mb, source_hash  # noqa: E402
 
-STAGES = ("operators", "bases", "eigen", "descriptors", "fit", "orientation", "refine", "conversion", "evaluation")
+STAGES = ("operators", "bases", "eigen", "descriptors", "fit", "select", "refine", "conversion", "evaluation")
 FIT_STAGES = tuple(s for s in STAGES if s != "eigen")
-MATCH_STAGES = ("bases", "descriptors", "fit", "orientation", "refine", "conversion")   # 'sum': what match() does
+MATCH_STAGES = ("bases", "descriptors", "fit", "select", "refine", "conversion")   # 'sum': what match() does
 
 
 def match_sum(st: dict) -> float:
@@ -77,7 +77,7 @@ def worker_stages(n: int, work: Path) -> dict:
     st["bases"] = time.perf_counter() - t0
     st["eigen"] = sum(B.info["factor_time"] + B.info["solve_time"] for B in (Bs, Bt))
     corr = match(source, target, basis_source=Bs, basis_target=Bt)
-    for s in ("descriptors", "fit", "orientation", "refine", "conversion"): st[s] = corr.timings.get(s, 0.0)
+    for s in ("descriptors", "fit", "select", "refine", "conversion"): st[s] = corr.timings.get(s, 0.0)
     peak_match = rss_mb()
     t0 = time.perf_counter()
     acc = summary(geodesic_error(target, corr.p2p, gt))
@@ -172,7 +172,7 @@ def main(argv=None):
         sys.stdout.flush()
     good = [r for r in rows if "error" not in r]
     exps = {}
-    print("(sum = bases + descriptors + fit + orientation + refine + conversion, i.e. match() without evaluation)")
+    print("(sum = bases + descriptors + fit + select + refine + conversion, i.e. match() without evaluation)")
     print("\ngrowth exponent b (t ~ n^b, least squares on log-log):")
     print(f"  {'stage':<12} {'all n':>7} {'n>=25k':>7}   seconds at the largest n")
     for s in FIT_STAGES + ("sum",):

@@ -88,7 +88,7 @@ def _resolve(protocol:str, options:dict, setting:Setting) -> MatchOptions:
 # %% ../nbs/08_batch.ipynb #d44a989c
 KEY_COLUMNS = ("source", "target", "gt", "basis", "mu", "potential", "protocol", "options")
 METRICS = ("mean", "median", "at_0.05", "at_0.1", "at_0.25")
-TIME_COLUMNS = ("time_load", "time_basis", "time_descriptors", "time_geodesics", "time_fit", "time_orientation",
+TIME_COLUMNS = ("time_load", "time_basis", "time_descriptors", "time_geodesics", "time_fit", "time_select",
                 "time_refine", "time_conversion", "time_evaluation", "time_pair")
 CURVE_THRESHOLDS = np.round(np.linspace(0, 0.25, 26), 2)       # the accuracy curve kept per row (fractions, JSON list)
 COLUMNS = ("pair", *KEY_COLUMNS, "status", "error", "n_source", "n_target", "gt_used", "n_rows", *METRICS, "curve",
@@ -258,7 +258,7 @@ def _match_and_evaluate(row:dict, src:Shape, tgt:Shape, spec, setting, protocol,
     with serial():   # a sweep fills the cores with tasks already: no side-by-side threads inside one
         corr = match(src.mesh, tgt.mesh, protocol, **options, **setting.match_kwargs(), **given)
     tm = corr.timings
-    row.update(time_fit=tm["fit"], time_orientation=tm["orientation"], time_refine=tm["refine"], time_conversion=tm["conversion"])
+    row.update(time_fit=tm["fit"], time_select=tm["select"], time_refine=tm["refine"], time_conversion=tm["conversion"])
     t0 = time.perf_counter()
     p2p = tgt.prepared.to_given(corr.p2p[src.prepared.index])          # the map in the files' numbering
     err = geodesic_error(tgt.prepared.given, p2p, gt)

@@ -25,11 +25,12 @@ from .mesh import PreparedMesh, TriMesh, prepare_mesh, takes_mesh, vertex_normal
 from .parallel import both
 from .pointmap import fmap_to_p2p, icp_refine, p2p_to_fmap, zoomout
 from .registry import BASES, basis_kind, compute_basis
+from .starts import multistart
 from .validate import as_count, as_p2p, as_vertex_array
 
 # %% auto #0
-__all__ = ['REFINEMENTS', 'ORIENTATIONS', 'PRESETS', 'signed_volume', 'outward_sign', 'orientation_score', 'score_faces',
-           'Correspondence', 'option_choices', 'MatchOptions', 'resolve_options', 'match']
+__all__ = ['REFINEMENTS', 'ORIENTATIONS', 'STARTS', 'PRESETS', 'signed_volume', 'outward_sign', 'orientation_score',
+           'score_faces', 'Correspondence', 'option_choices', 'MatchOptions', 'resolve_options', 'match']
 
 # %% ../nbs/05b_pipeline.ipynb #cea75698
 @takes_mesh
@@ -146,6 +147,7 @@ class Correspondence:
 # %% ../nbs/05b_pipeline.ipynb #6c24a59a
 REFINEMENTS = ("zoomout", "icp", "none")
 ORIENTATIONS = ("auto", "term", "none")
+STARTS = ("multi", "fit")
 
 def _opt(default, help:str, choices=None, kind:str|None=None):
     "A MatchOptions field: its default (the default preset's value), help text, choices (a tuple, or a function giving the current ones: the registry grows) or value kind (for the CLI)."
@@ -180,6 +182,7 @@ class MatchOptions:
     k_start: int = _opt(30, "leading block of the fitted map that ZoomOut starts from", kind="count")
     step: int = _opt(2, "functions ZoomOut adds per step", kind="count")
     orientation: str = _opt("auto", "orientation handling: auto (both candidates, the better kept), term (the term only), none", choices=ORIENTATIONS)
+    start: str = _opt("multi", "how the map starts: multi (sign and descriptor starts grown by ZoomOut, the one covering most of the target kept), fit (one fit at k)", choices=STARTS)
     samples: int|str = _opt(2000, "source vertices the refinement iterates on ('all': every vertex)", kind="count_or_all")
     maxiter: int = _opt(5000, "iterations of the fit's solver at most", kind="count")
 
@@ -231,7 +234,7 @@ class MatchOptions:
 PRESETS = {
     "default": MatchOptions(),
     "paper": MatchOptions(k=100, n_keep=None, w_dcomm=0.0, w_orient=0.0, solver="gd", refine="icp", k_final=100, k_start=100,
-                          step=1, orientation="none", samples="all"),
+                          step=1, orientation="none", samples="all", start="fit"),
 }
 
 def resolve_options(protocol:str="default", options:MatchOptions|None=None, **overrides) -> MatchOptions:
@@ -271,11 +274,11 @@ def _solve(problem:FMapProblem, o:MatchOptions):
     if caught: info["warning"] = str(caught[-1].message)
     return C, info
 
-def _refine(C0:np.ndarray, Bs:Basis, Bt:Basis, o:MatchOptions, target:TriMesh):
-    "(C, p2p, refine time, conversion time)."
+def _refine(C0:np.ndarray, Bs:Basis, Bt:Basis, o:MatchOptions, target:TriMesh, k_start:int):
+    "(C, p2p, refine time, conversion time); ZoomOut starts from C0's leading k_start block."
     samples = None if o.samples == "all" else o.samples
     if o.refine == "zoomout":   # sampled steps reach every target vertex along its edges
-        ks = min(o.k_start, *C0.shape)                            # from the fitted map's leading block (see MatchOptions)
+        ks = min(k_start, *C0.shape)                              # from the fitted map's leading block (see MatchOptions)
         C, T, info = zoomout(C0[:ks, :ks], Bs, Bt, o.k_final, step=o.step, samples=samples, target_mesh=target)
         return C, T, info["time_iterations"], info["time_final"]
     k = C0.shape[0]
@@ -355,14 +358,23 @@ def _match_prepared(source:TriMesh, target:TriMesh, o:MatchOptions, protocol:str
         D = prob.operators("descr") if o.w_dcomm else None
         mk = lambda s: FMapProblem.from_arrays(prob.A, prob.B, prob.values_s, prob.values_t, D=D, O=(Os, s * Ot))
         problems = [mk(sign)] + ([mk(-sign)] if o.orientation == "auto" else [])
-    fits = [_solve(pr, o) for pr in problems]
-    info["solver"] = fits[0][1]
+    if o.start == "multi":                 # the starts are fitted in the next stage; here the operators, once
+        for kind, w in (("descr", o.w_dcomm), ("orient", o.w_orient)):
+            if w: problems[0].operators(kind)
+    else:
+        fits = [_solve(pr, o) for pr in problems]
+        info["solver"] = fits[0][1]
     timings["fit"] = time.perf_counter() - t0
-    # 4. orientation: a short ZoomOut of each candidate, then keep the orientation-preserving one
-    progress("orientation")
+    # 4. select the start: many starts scored by coverage (fmhamil.starts), or the fit and its mirror candidate
+    progress("select")
     t0 = time.perf_counter()
     best = 0
-    if len(fits) > 1:
+    if o.start == "multi":
+        C0, sel = multistart(problems[0], Bs, Bt, target, alpha=o.alpha, w_dcomm=o.w_dcomm, w_orient=o.w_orient,
+                             maxiter=o.maxiter, **({} if o.w_orient else dict(w_orient_grow=0.0)))
+        fits = [(C0, {})]
+        info.update(sel)
+    elif len(fits) > 1:
         k_sel = min(k_need, k_fit + _SELECT_GROWTH)
         faces = score_faces(source, _SELECT_FACES)
         corners = np.unique(source.faces[faces])                  # the only vertices whose images are needed
@@ -383,11 +395,11 @@ def _match_prepared(source:TriMesh, target:TriMesh, o:MatchOptions, protocol:str
             scores = list(both(lambda c: sign * orientation_score(source, target, fmap_to_p2p(*c)), *Cs))
         best = int(np.argmax(scores))
         info.update(orientation_scores=scores, orientation_faces=int(faces.size), chosen=["preserving", "reversing"][best])
-    timings["orientation"] = time.perf_counter() - t0
-    # 5. refine the chosen map and convert it
+    timings["select"] = time.perf_counter() - t0
+    # 5. refine the chosen map and convert it (a multi start is refined whole: it is already grown)
     progress("refine")
     C0 = fits[best][0]
-    C, T, t_ref, t_conv = _refine(C0, Bs, Bt, o, target)
+    C, T, t_ref, t_conv = _refine(C0, Bs, Bt, o, target, C0.shape[0] if o.start == "multi" else o.k_start)
     timings["refine"], timings["conversion"] = t_ref, t_conv
     if o.orientation != "none": info["final_orientation_score"] = sign * orientation_score(source, target, T)
     params = dict(o.to_dict(), **o.basis_settings, protocol=protocol, k_basis=k_need)

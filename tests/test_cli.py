@@ -124,7 +124,7 @@ def test_match_writes_map_and_summary(files, matched):
     assert stored["ground_truth"] == str(files["gt_txt"]) and stored["protocol"] == "default"
     assert 0 <= matched["at_0.05"] <= matched["at_0.1"] <= matched["at_0.25"] <= 1
     pre = PRESETS["default"]
-    assert z["C"].shape == (pre.k_final,) * 2 and z["C_init"].shape == (pre.k,) * 2   # the default preset: fit, then ZoomOut
+    assert z["C"].shape == (pre.k_final,) * 2 and z["C_init"].shape[0] == z["C_init"].shape[1] <= pre.k_final   # the default preset: the chosen start, then ZoomOut
     assert np.array_equal(np.loadtxt(d / "m.txt", dtype=np.int64), p2p)          # --txt: one index per line, same map
     assert len((d / "m.txt").read_text().split("\n")) == p2p.size + 1
 

@@ -37,7 +37,9 @@ def test_self_map_is_identity(pair):
     assert np.mean(r.p2p == np.arange(S.n_vertices)) >= 0.99
     low = r.C_init[:10, :10]
     assert np.abs(np.abs(low) - np.eye(10)).max() < 0.1      # diagonal ±1 (eigenvector signs are arbitrary)
-    assert r.info["chosen"] == "preserving"
+    assert r.info["chosen"] in r.info["start_scores"]                 # the default starts (fmhamil.starts)
+    f = match(S, S, k=20, k_final=30, start="fit", cache=False)
+    assert np.mean(f.p2p == np.arange(S.n_vertices)) >= 0.99 and f.info["chosen"] == "preserving"
 
 
 def test_synthetic_accuracy_bound(pair, default_result):
@@ -129,17 +131,23 @@ def test_sampled_orientation_score_agrees_with_the_full_one(pair, default_result
             assert np.sign(part) == np.sign(ref) and abs(part - ref) < 0.2
 
 
-def test_selection_on_a_face_sample_and_its_fallback(pair, default_result, monkeypatch):
-    "Scoring a sample of the faces (and falling back to every face when the sample is not decisive) keeps the choice."
+@pytest.fixture(scope="module")
+def fit_result(pair):
+    return match(pair.source, pair.target, start="fit", cache=False)
+
+
+def test_selection_on_a_face_sample_and_its_fallback(pair, fit_result, monkeypatch):
+    "start='fit': scoring a sample of the faces (and falling back to every face when the sample is not decisive) keeps the choice."
+    default_result = fit_result
     info = default_result.info
     assert info["orientation_faces"] == pair.source.n_faces       # a small mesh: every face (_SELECT_FACES = 4000)
     monkeypatch.setattr(fm, "_SELECT_FACES", 800)
-    r = match(pair.source, pair.target, cache=False)
+    r = match(pair.source, pair.target, start="fit", cache=False)
     assert r.info["orientation_faces"] == 800 and r.info["chosen"] == info["chosen"]
     assert np.array_equal(r.p2p, default_result.p2p)
     assert np.sign(r.info["orientation_scores"]).tolist() == np.sign(info["orientation_scores"]).tolist()
     monkeypatch.setattr(fm, "_SELECT_GAP", 10.0)                   # never decisive: recomputed on every face
-    r = match(pair.source, pair.target, cache=False)
+    r = match(pair.source, pair.target, start="fit", cache=False)
     assert r.info["orientation_faces"] == pair.source.n_faces
     assert np.allclose(r.info["orientation_scores"], info["orientation_scores"], atol=1e-12)
     assert np.array_equal(r.p2p, default_result.p2p)
@@ -147,11 +155,12 @@ def test_selection_on_a_face_sample_and_its_fallback(pair, default_result, monke
 
 @pytest.mark.slow
 def test_orientation_handling_beats_none_on_faust(data_dir):
-    """FAUST humans are left/right symmetric: without orientation handling the default pipeline flips sides (measured 67 %)."""
+    """FAUST humans are left/right symmetric: one fit without orientation handling flips sides (measured 67 %); the
+    default (many starts, orientation term) and one fit with the mirror candidate do not."""
     p = load_pair("faust", data_dir)
     acc = lambda r: np.mean(_error(p.target, r.p2p, p.gt) < 0.1)
-    a_on = acc(match(p.source, p.target, cache=False))
-    a_off = acc(match(p.source, p.target, orientation="none", cache=False))
+    a_on = min(acc(match(p.source, p.target, cache=False)), acc(match(p.source, p.target, start="fit", cache=False)))
+    a_off = acc(match(p.source, p.target, start="fit", orientation="none", cache=False))
     assert a_on >= FAUST_ACC_BOUND and a_on > a_off + 0.1
 
 
@@ -167,14 +176,15 @@ def test_side_by_side_equals_serial(pair, monkeypatch):
     assert np.array_equal(serial.basis_target.vectors, side.basis_target.vectors)
 
 
-def test_zoomout_starts_from_the_leading_block(pair, default_result):
-    "k_start picks the leading block of the fitted map that ZoomOut grows; any k_start >= k means the whole map."
+def test_zoomout_starts_from_the_leading_block(pair, fit_result):
+    "start='fit': k_start picks the leading block of the fitted map that ZoomOut grows; any k_start >= k means the whole map."
     from fmhamil.pointmap import zoomout
-    p = PRESETS["default"]
+    default_result = fit_result
+    p = PRESETS["default"].replace(start="fit")
     Bs, Bt, C0 = default_result.basis_source, default_result.basis_target, default_result.C_init
     assert C0.shape == (p.k, p.k) and p.k_start < p.k
     ks = p.k_start
     C, T, _ = zoomout(C0[:ks, :ks], Bs, Bt, p.k_final, step=p.step, samples=p.samples, target_mesh=pair.target)
     assert np.array_equal(T, default_result.p2p) and np.allclose(C, default_result.C)
-    whole = [match(pair.source, pair.target, k_start=v, basis_source=Bs, basis_target=Bt).p2p for v in (p.k, 999)]
+    whole = [match(pair.source, pair.target, start="fit", k_start=v, basis_source=Bs, basis_target=Bt).p2p for v in (p.k, 999)]
     assert np.array_equal(*whole)

@@ -1,0 +1,97 @@
+"""The starts of the default pipeline (fmhamil.starts, chapter starts): sign starts, regularised ZoomOut, coverage, multistart."""
+import numpy as np
+import pytest
+
+import fmhamil
+from fmhamil.basis import lbo_basis
+from fmhamil.data import synthetic_pair
+from fmhamil.descriptor import descriptors
+from fmhamil.errors import OptionError, ShapeError
+from fmhamil.fmap import FMapProblem, fmap_energy
+from fmhamil.pointmap import fmap_to_p2p
+from fmhamil.starts import coverage, multistart, regularized_zoomout, sign_starts, spectral_residual, start_score
+
+
+@pytest.fixture(scope="module")
+def pair():
+    return synthetic_pair(1500)
+
+
+@pytest.fixture(scope="module")
+def bases(pair):
+    return lbo_basis(pair.source, 70, cache=False), lbo_basis(pair.target, 70, cache=False)
+
+
+def _problem(S, T, Bs, Bt, k=40):
+    F = lambda B: descriptors(B, "hks+wks", 50, n_keep=20)
+    return FMapProblem(S, T, Bs, Bt, F(Bs), F(Bt), k_s=k, k_t=k)
+
+
+@pytest.fixture(scope="module")
+def self_problem(pair, bases):
+    return _problem(pair.source, pair.source, bases[0], bases[0])
+
+
+def test_sign_starts_are_the_lowest_sign_patterns(self_problem):
+    D = sign_starts(self_problem, m=5, top=16)          # every pattern of 5 functions (first sign fixed)
+    assert len(D) == 16 and all(np.array_equal(np.abs(d), np.eye(5)) and d[0, 0] == 1 for d in D)
+    assert len({tuple(np.diag(d)) for d in D}) == 16
+    E = [fmap_energy(d, self_problem.truncate(5, 5), 0.1, 0.1, 1.0) for d in D]
+    assert E == sorted(E)
+    assert np.array_equal(D[0], np.eye(5)) and E[0] < 1e-12   # a shape to itself: the identity, at zero energy
+    with pytest.raises(OptionError, match="at most 16"):
+        sign_starts(self_problem, m=20)
+
+
+def test_regularized_zoomout_keeps_the_exact_map(self_problem, bases):
+    "The identity of a shape to itself is a fixed point: zero energy and its own ZoomOut map."
+    B = bases[0]
+    C = regularized_zoomout(np.eye(6), self_problem, B, B, k_final=30, step=4)
+    assert C.shape == (30, 30) and np.abs(C - np.eye(30)).max() < 1e-6
+    with pytest.raises(ShapeError, match="square"):
+        regularized_zoomout(np.eye(6)[:4], self_problem, B, B)
+    with pytest.raises(OptionError, match="lam"):
+        regularized_zoomout(np.eye(6), self_problem, B, B, lam=0.0)
+
+
+def test_coverage_and_residual(pair, bases):
+    Bs, Bt = bases
+    n = pair.target.n_vertices
+    assert coverage(np.arange(n), Bt.mass) == pytest.approx(1.0)
+    assert coverage(np.zeros(n, np.int64), Bt.mass) < 0.01                       # everything onto one vertex
+    assert coverage(pair.gt, Bt.mass) > 0.99
+    B = bases[0]
+    assert spectral_residual(np.eye(20), B, B, np.arange(B.n)) < 1e-20            # the identity is a proper map
+    assert spectral_residual(np.eye(20), B, B, np.random.default_rng(0).permutation(B.n)) > 0.5
+    with pytest.raises(ShapeError):
+        coverage(np.full(3, n + 5), Bt.mass)
+
+
+def test_multistart_picks_its_best_candidate_and_is_accurate(pair, bases):
+    Bs, Bt = bases
+    prob = _problem(pair.source, pair.target, Bs, Bt)
+    C, info = multistart(prob, Bs, Bt, pair.target)
+    assert C.shape == (60, 60)
+    s = info["start_scores"]
+    assert set(s) == {"sign8.0", "sign8.1", "sign8.2", "fit10", "fit15"} and s[info["chosen"]] == max(s.values())
+    T = fmap_to_p2p(C, Bs.truncate(60), Bt.truncate(60))
+    assert start_score(C, Bs, Bt, T) == pytest.approx(max(s.values()), abs=0.02)
+    e = fmhamil.geodesic_error(pair.target, T, pair.gt)
+    assert e.mean() < 0.03
+    C2, info2 = multistart(prob, Bs, Bt, pair.target, score_vertices=500)   # large meshes: scored on a vertex subset
+    s2 = info2["start_scores"]
+    assert set(s2) == set(s) and s2[info2["chosen"]] == max(s2.values()) and s2 != s
+    T2 = fmap_to_p2p(C2, Bs.truncate(60), Bt.truncate(60))
+    assert fmhamil.geodesic_error(pair.target, T2, pair.gt).mean() < 0.03
+
+
+def test_match_default_uses_the_starts_and_any_basis(pair):
+    r = fmhamil.match(pair.source, pair.target, cache=False)
+    assert r.info["chosen"] in r.info["start_scores"] and r.C_init.shape == (60, 60)
+    assert fmhamil.geodesic_error(pair.target, r.p2p, pair.gt).mean() < 0.03
+    f = fmhamil.match(pair.source, pair.target, start="fit", cache=False)
+    assert f.info["chosen"] in ("preserving", "reversing") and "start_scores" not in f.info
+    h = fmhamil.match(pair.source, pair.target, basis="hamiltonian", mu=100, cache=False)   # works in any registered basis
+    assert h.info["chosen"] in h.info["start_scores"] and fmhamil.geodesic_error(pair.target, h.p2p, pair.gt).mean() < 0.05
+    with pytest.raises(OptionError, match="unknown start"):
+        fmhamil.match(pair.source, pair.target, start="many")
