@@ -357,7 +357,7 @@ def _match_prepared(source:TriMesh, target:TriMesh, o:MatchOptions, protocol:str
         Os, Ot = prob.operators("orient")
         D = prob.operators("descr") if o.w_dcomm else None
         mk = lambda s: FMapProblem.from_arrays(prob.A, prob.B, prob.values_s, prob.values_t, D=D, O=(Os, s * Ot))
-        problems = [mk(sign)] + ([mk(-sign)] if o.orientation == "auto" else [])
+        problems = [mk(sign)] + ([mk(-sign)] if o.orientation == "auto" and o.start == "fit" else [])   # many starts: all preserving
     if o.start == "multi":                 # the starts are fitted in the next stage; here the operators, once
         for kind, w in (("descr", o.w_dcomm), ("orient", o.w_orient)):
             if w: problems[0].operators(kind)
@@ -372,8 +372,8 @@ def _match_prepared(source:TriMesh, target:TriMesh, o:MatchOptions, protocol:str
     if o.start == "multi":
         C0, sel = multistart(problems[0], Bs, Bt, target, alpha=o.alpha, w_dcomm=o.w_dcomm, w_orient=o.w_orient,
                              maxiter=o.maxiter, **({} if o.w_orient else dict(w_orient_grow=0.0)))
-        fits = [(C0, {})]
         info.update(sel)
+        k_start = C0.shape[0]                  # the start is already grown: ZoomOut refines it whole
     elif len(fits) > 1:
         k_sel = min(k_need, k_fit + _SELECT_GROWTH)
         faces = score_faces(source, _SELECT_FACES)
@@ -395,11 +395,11 @@ def _match_prepared(source:TriMesh, target:TriMesh, o:MatchOptions, protocol:str
             scores = list(both(lambda c: sign * orientation_score(source, target, fmap_to_p2p(*c)), *Cs))
         best = int(np.argmax(scores))
         info.update(orientation_scores=scores, orientation_faces=int(faces.size), chosen=["preserving", "reversing"][best])
+    if o.start == "fit": C0, k_start = fits[best][0], o.k_start
     timings["select"] = time.perf_counter() - t0
-    # 5. refine the chosen map and convert it (a multi start is refined whole: it is already grown)
+    # 5. refine the chosen map and convert it
     progress("refine")
-    C0 = fits[best][0]
-    C, T, t_ref, t_conv = _refine(C0, Bs, Bt, o, target, C0.shape[0] if o.start == "multi" else o.k_start)
+    C, T, t_ref, t_conv = _refine(C0, Bs, Bt, o, target, k_start)
     timings["refine"], timings["conversion"] = t_ref, t_conv
     if o.orientation != "none": info["final_orientation_score"] = sign * orientation_score(source, target, T)
     params = dict(o.to_dict(), **o.basis_settings, protocol=protocol, k_basis=k_need)
