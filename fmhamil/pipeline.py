@@ -25,7 +25,7 @@ from .mesh import PreparedMesh, TriMesh, prepare_mesh, takes_mesh, vertex_normal
 from .parallel import both
 from .pointmap import fmap_to_p2p, icp_refine, p2p_to_fmap, zoomout
 from .registry import BASES, basis_kind, compute_basis
-from .starts import multistart
+from .starts import grow_starts, start_score
 from .validate import as_count, as_p2p, as_vertex_array
 
 # %% auto #0
@@ -250,6 +250,7 @@ _SELECT_GROWTH = 20       # the candidates are compared after a ZoomOut of this 
 _SELECT_SAMPLES = 1000    # ... on this many sampled vertices (cheap: the winner is refined properly afterwards) ...
 _SELECT_FACES = 4000      # ... and scored on this many source faces (a fixed random subset, see score_faces) ...
 _SELECT_GAP = 1.0         # ... unless their scores differ by less than this: then on every face
+_REFINED_STARTS = 3       # many starts: the best this many at 60 functions are refined to k_final and scored again
 
 # %% ../nbs/05b_pipeline.ipynb #6b116bdd
 def _descriptor_pair(o:MatchOptions, arrays, Ds:Basis, Dt:Basis, source:TriMesh, target:TriMesh):
@@ -370,10 +371,9 @@ def _match_prepared(source:TriMesh, target:TriMesh, o:MatchOptions, protocol:str
     t0 = time.perf_counter()
     best = 0
     if o.start == "multi":
-        C0, sel = multistart(problems[0], Bs, Bt, target, alpha=o.alpha, w_dcomm=o.w_dcomm, w_orient=o.w_orient,
+        ranked = grow_starts(problems[0], Bs, Bt, target, alpha=o.alpha, w_dcomm=o.w_dcomm, w_orient=o.w_orient,
                              maxiter=o.maxiter, **({} if o.w_orient else dict(w_orient_grow=0.0)))
-        info.update(sel)
-        k_start = C0.shape[0]                  # the start is already grown: ZoomOut refines it whole
+        info["start_scores"] = {n: s for n, _, s in ranked}
     elif len(fits) > 1:
         k_sel = min(k_need, k_fit + _SELECT_GROWTH)
         faces = score_faces(source, _SELECT_FACES)
@@ -395,11 +395,18 @@ def _match_prepared(source:TriMesh, target:TriMesh, o:MatchOptions, protocol:str
             scores = list(both(lambda c: sign * orientation_score(source, target, fmap_to_p2p(*c)), *Cs))
         best = int(np.argmax(scores))
         info.update(orientation_scores=scores, orientation_faces=int(faces.size), chosen=["preserving", "reversing"][best])
-    if o.start == "fit": C0, k_start = fits[best][0], o.k_start
     timings["select"] = time.perf_counter() - t0
-    # 5. refine the chosen map and convert it
+    # 5. refine the chosen map and convert it; many starts: the best few, each refined whole, scored again
     progress("refine")
-    C, T, t_ref, t_conv = _refine(C0, Bs, Bt, o, target, k_start)
+    if o.start == "multi":
+        done = [(n, C0, *_refine(C0, Bs, Bt, o, target, C0.shape[0])) for n, C0, _ in ranked[:_REFINED_STARTS]]
+        final = [start_score(C, Bs, Bt, T) for _, _, C, T, _, _ in done]
+        name, C0, C, T, _, _ = done[int(np.argmax(final))]
+        t_ref, t_conv = sum(d[4] for d in done), sum(d[5] for d in done)
+        info.update(final_scores={d[0]: f for d, f in zip(done, final)}, chosen=name)
+    else:
+        C0 = fits[best][0]
+        C, T, t_ref, t_conv = _refine(C0, Bs, Bt, o, target, o.k_start)
     timings["refine"], timings["conversion"] = t_ref, t_conv
     if o.orientation != "none": info["final_orientation_score"] = sign * orientation_score(source, target, T)
     params = dict(o.to_dict(), **o.basis_settings, protocol=protocol, k_basis=k_need)

@@ -19,7 +19,7 @@ from .validate import as_count, as_vertex_indices
 
 # %% auto #0
 __all__ = ['sign_starts', 'descriptor_starts', 'regularized_zoomout', 'coverage', 'spectral_residual', 'start_score',
-           'multistart']
+           'grow_starts', 'multistart']
 
 # %% ../nbs/05aa_starts.ipynb #st000006
 _MAX_SIGN_FUNCTIONS = 16      # 2**15 patterns: beyond this the exhaustive search is not cheap any more
@@ -102,11 +102,11 @@ def start_score(C, Bs:Basis, Bt:Basis, p2p, vertices=None) -> float:
 
 # %% ../nbs/05aa_starts.ipynb #st000014
 @takes_mesh
-def multistart(problem:FMapProblem, Bs:Basis, Bt:Basis, target:TriMesh|None=None, *, alpha:float=1e-1, w_dcomm:float=1e-1,
-               w_orient:float=1e-1, w_orient_grow:float=1.0, sign_m:int=8, sign_top:int=3, fit_ks=(10, 15),
-               k_grow:int=30, grow_step:int=4, lam:float=1.0, grow_maxiter:int=50, grow_samples:int=1000,
-               k_select:int=60, select_samples:int=1000, score_vertices:int=10000, maxiter:int=5000) -> tuple[np.ndarray, dict]:
-    "The best start (C (k_select, k_select), info with each candidate's score and the one chosen); `target` lets ZoomOut's sampled steps walk its edges; candidates are scored on the images of at most `score_vertices` source vertices (a fixed random subset)."
+def grow_starts(problem:FMapProblem, Bs:Basis, Bt:Basis, target:TriMesh|None=None, *, alpha:float=1e-1, w_dcomm:float=1e-1,
+                w_orient:float=1e-1, w_orient_grow:float=1.0, sign_m:int=8, sign_top:int=4, fit_ks=(10, 15),
+                k_grow:int=30, grow_step:int=4, lam:float=1.0, grow_maxiter:int=50, grow_samples:int=1000,
+                k_select:int=60, select_samples:int=1000, score_vertices:int=10000, maxiter:int=5000) -> list[tuple[str, np.ndarray, float]]:
+    "Every start, grown to k_select and scored: [(name, C (k_select, k_select), score)], best first; `target` lets ZoomOut's sampled steps walk its edges; scores use the images of at most `score_vertices` source vertices (a fixed random subset)."
     k_select = min(k_select, Bs.k, Bt.k)
     k_grow = min(k_grow, k_select, problem.k_s, problem.k_t)
     starts = [(f"sign{sign_m}.{r}", D) for r, D in
@@ -115,7 +115,7 @@ def multistart(problem:FMapProblem, Bs:Basis, Bt:Basis, target:TriMesh|None=None
     starts += [(f"fit{k}", C) for k, C in zip(ks, descriptor_starts(problem, ks, alpha, w_dcomm, w_orient, maxiter))]
     n = Bs.n
     v = None if n <= score_vertices else np.sort(np.random.default_rng(0).choice(n, score_vertices, replace=False))
-    scores, best = {}, None
+    out = []
     for name, C0 in starts:
         C = regularized_zoomout(C0, problem, Bs, Bt, k_grow, grow_step, lam, alpha, w_dcomm, w_orient_grow,
                                 grow_samples, maxiter=grow_maxiter)
@@ -123,6 +123,11 @@ def multistart(problem:FMapProblem, Bs:Basis, Bt:Basis, target:TriMesh|None=None
             C, T, _ = zoomout(C, Bs, Bt, k_select, step=2, samples=select_samples, target_mesh=target, vertices=v)
         else:
             T = fmap_to_p2p(C, Bs.truncate(k_grow), Bt.truncate(k_grow), vertices=v)
-        scores[name] = start_score(C, Bs, Bt, T, v)
-        if best is None or scores[name] > scores[best[0]]: best = (name, C)
-    return best[1], dict(start_scores=scores, chosen=best[0])
+        out.append((name, C, start_score(C, Bs, Bt, T, v)))
+    return sorted(out, key=lambda c: -c[2])          # stable: ties keep the order of the starts
+
+@takes_mesh
+def multistart(problem:FMapProblem, Bs:Basis, Bt:Basis, target:TriMesh|None=None, **settings) -> tuple[np.ndarray, dict]:
+    "The best start at k_select (`grow_starts`'s first) and info: each candidate's score, the one chosen."
+    ranked = grow_starts(problem, Bs, Bt, target, **settings)
+    return ranked[0][1], dict(start_scores={n: s for n, _, s in ranked}, chosen=ranked[0][0])

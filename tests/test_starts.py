@@ -9,7 +9,7 @@ from fmhamil.descriptor import descriptors
 from fmhamil.errors import OptionError, ShapeError
 from fmhamil.fmap import FMapProblem, fmap_energy
 from fmhamil.pointmap import fmap_to_p2p
-from fmhamil.starts import coverage, multistart, regularized_zoomout, sign_starts, spectral_residual, start_score
+from fmhamil.starts import coverage, grow_starts, multistart, regularized_zoomout, sign_starts, spectral_residual, start_score
 
 
 @pytest.fixture(scope="module")
@@ -67,13 +67,23 @@ def test_coverage_and_residual(pair, bases):
         coverage(np.full(3, n + 5), Bt.mass)
 
 
+def test_grow_starts_ranks_and_multistart_takes_the_first(pair, bases):
+    Bs, Bt = bases
+    prob = _problem(pair.source, pair.target, Bs, Bt)
+    ranked = grow_starts(prob, Bs, Bt, pair.target, sign_top=2, fit_ks=(10,))
+    assert [n for n, _, _ in ranked] and {n for n, _, _ in ranked} == {"sign8.0", "sign8.1", "fit10"}
+    assert [s for _, _, s in ranked] == sorted((s for _, _, s in ranked), reverse=True)
+    C, info = multistart(prob, Bs, Bt, pair.target, sign_top=2, fit_ks=(10,))
+    assert np.array_equal(C, ranked[0][1]) and info["chosen"] == ranked[0][0]
+
+
 def test_multistart_picks_its_best_candidate_and_is_accurate(pair, bases):
     Bs, Bt = bases
     prob = _problem(pair.source, pair.target, Bs, Bt)
     C, info = multistart(prob, Bs, Bt, pair.target)
     assert C.shape == (60, 60)
     s = info["start_scores"]
-    assert set(s) == {"sign8.0", "sign8.1", "sign8.2", "fit10", "fit15"} and s[info["chosen"]] == max(s.values())
+    assert set(s) == {"sign8.0", "sign8.1", "sign8.2", "sign8.3", "fit10", "fit15"} and s[info["chosen"]] == max(s.values())
     T = fmap_to_p2p(C, Bs.truncate(60), Bt.truncate(60))
     assert start_score(C, Bs, Bt, T) == pytest.approx(max(s.values()), abs=0.02)
     e = fmhamil.geodesic_error(pair.target, T, pair.gt)
@@ -88,6 +98,9 @@ def test_multistart_picks_its_best_candidate_and_is_accurate(pair, bases):
 def test_match_default_uses_the_starts_and_any_basis(pair):
     r = fmhamil.match(pair.source, pair.target, cache=False)
     assert r.info["chosen"] in r.info["start_scores"] and r.C_init.shape == (60, 60)
+    fs, ss = r.info["final_scores"], r.info["start_scores"]
+    assert list(fs) == list(ss)[:3] and fs[r.info["chosen"]] == max(fs.values())   # the best three, refined, rescored
+    assert list(ss.values()) == sorted(ss.values(), reverse=True)
     assert fmhamil.geodesic_error(pair.target, r.p2p, pair.gt).mean() < 0.03
     f = fmhamil.match(pair.source, pair.target, start="fit", cache=False)
     assert f.info["chosen"] in ("preserving", "reversing") and "start_scores" not in f.info
