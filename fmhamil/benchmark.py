@@ -134,8 +134,9 @@ def benchmark(collection, split:str="report", n:int|None=100, seed:int=0, inter:
     out = Path(out); out.mkdir(parents=True, exist_ok=True)
     res = sweep(pairs, settings, out / "results.csv", protocol, options, client=client, scheduler=scheduler,
                 n_workers=n_workers, resume=resume, progress=progress)
-    names = {(p.source, p.target) for p in pairs}
-    rows = [r for r in res.rows if (r["source"], r["target"]) in names]   # this list only, even in a shared results file
+    order = {(p.source, p.target): i for i, p in enumerate(pairs)}
+    rows = sorted((r for r in res.rows if (r["source"], r["target"]) in order),    # this list only, even in a shared
+                  key=lambda r: order[(r["source"], r["target"])])                # results file, in the list's order
     b = BenchmarkResult(folder.name, split, seed, rows, time.perf_counter() - t0, res.computed, out)
     b.files = [out / "results.csv", out / "benchmark.json", out / "accuracy.png"]
     b.figure(out / "accuracy.png")
