@@ -10,6 +10,7 @@ import warnings
 from functools import cached_property
 
 import numpy as np
+import scipy.linalg as sla
 import scipy.sparse as sp
 
 from .basis import Basis, as_basis
@@ -21,7 +22,8 @@ from .mesh import TriMesh, inconsistent_edges, takes_mesh
 
 # %% auto #0
 __all__ = ['SOLVERS', 'face_gradient', 'multiplicative_operators', 'orientation_operators', 'FMapProblem', 'fmap_energy',
-           'energy_terms', 'solve_gd', 'solve_rowwise', 'solve_lbfgs', 'check_solver', 'solve_fmap', 'FunctionalMap']
+           'energy_terms', 'solve_gd', 'solve_rowwise', 'solve_lbfgs', 'fmap_hessian', 'fmap_rhs', 'solve_exact',
+           'check_solver', 'solve_fmap', 'FunctionalMap']
 
 # %% ../nbs/05_fmap.ipynb #440e3633
 @takes_mesh
@@ -416,8 +418,47 @@ def solve_lbfgs(problem:FMapProblem, alpha:float=1e-1, w_dcomm:float=0.0, w_orie
     if not info["converged"]: _not_converged("L-BFGS", info)
     return C, info
 
+# %% ../nbs/05_fmap.ipynb #ex000002
+_EXACT_MAX = 4096          # unknowns k_t·k_s of solve_exact: H then takes 134 MB
+
+def fmap_hessian(problem:FMapProblem, alpha:float=1e-1, w_dcomm:float=0.0, w_orient:float=0.0) -> np.ndarray:
+    "H (k_t·k_s, k_t·k_s) with E(C) = cᵀHc − 2 vec(BAᵀ)ᵀc + ‖B‖², c = C.ravel() (row-major): the energy's quadratic form."
+    alpha, w_dcomm, w_orient = _check_weights(alpha, w_dcomm, w_orient)
+    kt, ks = problem.k_t, problem.k_s
+    H = np.kron(np.eye(kt), problem.A @ problem.A.T)
+    H[np.diag_indices_from(H)] += alpha * np.square(problem.theta_t[:, None] - problem.theta_s[None, :]).ravel()
+    for w, kind in ((w_dcomm, "descr"), (w_orient, "orient")):
+        if w:
+            Os, Ot = problem.operators(kind)
+            p = Os.shape[0]
+            S = np.einsum("fjb,flb->jl", Os, Os)                       # Σ_f O_s O_sᵀ
+            T = np.einsum("fai,faj->ij", Ot, Ot)                       # Σ_f O_tᵀ O_t
+            K = (Ot.reshape(p, -1).T @ Os.reshape(p, -1)).reshape(kt, kt, ks, ks).transpose(0, 2, 1, 3).reshape(kt * ks, kt * ks)
+            H += w * (np.kron(np.eye(kt), S) + np.kron(T, np.eye(ks)) - K - K.T)   # K = Σ_f O_t ⊗ O_s
+    return H
+
+def fmap_rhs(problem:FMapProblem) -> np.ndarray:
+    "vec(B Aᵀ) (k_t·k_s,): the linear term of E, so that the minimiser solves H c = vec(BAᵀ)."
+    return (problem.B @ problem.A.T).ravel()
+
+def solve_exact(problem:FMapProblem, alpha:float=1e-1, w_dcomm:float=0.0, w_orient:float=0.0) -> tuple[np.ndarray, dict]:
+    "(C, info): the exact minimiser of the full energy, H c = vec(BAᵀ) by Cholesky (least squares if H is singular); small problems only."
+    alpha, w_dcomm, w_orient = _check_weights(alpha, w_dcomm, w_orient)
+    n = problem.k_t * problem.k_s
+    if n > _EXACT_MAX:
+        raise OptionError(f"solver='exact' forms the {n} × {n} Hessian; it takes at most {_EXACT_MAX} unknowns "
+                          f"(k_t·k_s, here {problem.k_t}·{problem.k_s}): use solver='lbfgs' for this size.")
+    t0 = time.perf_counter()
+    H, b = fmap_hessian(problem, alpha, w_dcomm, w_orient), fmap_rhs(problem)
+    fallback = False
+    try: c = sla.cho_solve(sla.cho_factor(H), b)
+    except np.linalg.LinAlgError: c = np.linalg.lstsq(H, b, rcond=None)[0]; fallback = True
+    C = c.reshape(problem.k_t, problem.k_s)
+    e = _energy(C, problem, alpha, w_dcomm, w_orient, False)[0]
+    return C, dict(solver="exact", energy=e, converged=True, least_squares_fallback=fallback, time=time.perf_counter() - t0)
+
 # %% ../nbs/05_fmap.ipynb #01fecb89
-SOLVERS = ("lbfgs", "rowwise", "gd")
+SOLVERS = ("lbfgs", "rowwise", "gd", "exact")
 
 def check_solver(solver:str, alpha:float, w_dcomm:float, w_orient:float) -> tuple[float, float, float]:
     "The weights, checked for `solver` ∈ SOLVERS ('rowwise' takes only the data and Laplacian terms); OptionError otherwise."
@@ -433,6 +474,7 @@ def solve_fmap(problem:FMapProblem, solver:str="lbfgs", alpha:float=1e-1, w_dcom
     "(C, info) minimising E(C) on `problem` with `solver` ∈ SOLVERS: the one dispatch `FunctionalMap` and `match` use."
     alpha, w_dcomm, w_orient = check_solver(solver, alpha, w_dcomm, w_orient)
     if solver == "rowwise": return solve_rowwise(problem, alpha)
+    if solver == "exact": return solve_exact(problem, alpha, w_dcomm, w_orient)
     if solver == "gd": return solve_gd(problem, alpha, w_dcomm, w_orient, C0=C0, step=step, gtol=gtol, maxiter=maxiter)
     return solve_lbfgs(problem, alpha, w_dcomm, w_orient, C0=C0, gtol=gtol, maxiter=maxiter)
 

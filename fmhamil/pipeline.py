@@ -25,7 +25,7 @@ from .mesh import PreparedMesh, TriMesh, prepare_mesh, takes_mesh, vertex_normal
 from .parallel import both
 from .pointmap import fmap_to_p2p, icp_refine, p2p_to_fmap, zoomout
 from .registry import BASES, basis_kind, compute_basis
-from .starts import grow_starts, start_score
+from .starts import distinct_maps, grow_starts, score_subset, start_score
 from .validate import as_count, as_p2p, as_vertex_array
 
 # %% auto #0
@@ -250,7 +250,9 @@ _SELECT_GROWTH = 20       # the candidates are compared after a ZoomOut of this 
 _SELECT_SAMPLES = 1000    # ... on this many sampled vertices (cheap: the winner is refined properly afterwards) ...
 _SELECT_FACES = 4000      # ... and scored on this many source faces (a fixed random subset, see score_faces) ...
 _SELECT_GAP = 1.0         # ... unless their scores differ by less than this: then on every face
-_REFINED_STARTS = 3       # many starts: the best this many at 60 functions are refined to k_final and scored again
+_REFINED_STARTS = 3       # many starts: at most this many at 60 functions are refined to k_final and scored again:
+_DISTINCT = 0.3           # ... those farther than this from every better one (relative Frobenius distance of C) ...
+_REFINE_GAP = 0.03        # ... scoring within this fraction of the best
 
 # %% ../nbs/05b_pipeline.ipynb #6b116bdd
 def _descriptor_pair(o:MatchOptions, arrays, Ds:Basis, Dt:Basis, source:TriMesh, target:TriMesh):
@@ -275,19 +277,20 @@ def _solve(problem:FMapProblem, o:MatchOptions):
     if caught: info["warning"] = str(caught[-1].message)
     return C, info
 
-def _refine(C0:np.ndarray, Bs:Basis, Bt:Basis, o:MatchOptions, target:TriMesh, k_start:int):
-    "(C, p2p, refine time, conversion time); ZoomOut starts from C0's leading k_start block."
+def _refine(C0:np.ndarray, Bs:Basis, Bt:Basis, o:MatchOptions, target:TriMesh, k_start:int, vertices=None):
+    "(C, p2p, refine time, conversion time); ZoomOut starts from C0's leading k_start block; with `vertices`, p2p holds their images only."
     samples = None if o.samples == "all" else o.samples
     if o.refine == "zoomout":   # sampled steps reach every target vertex along its edges
         ks = min(k_start, *C0.shape)                              # from the fitted map's leading block (see MatchOptions)
-        C, T, info = zoomout(C0[:ks, :ks], Bs, Bt, o.k_final, step=o.step, samples=samples, target_mesh=target)
+        C, T, info = zoomout(C0[:ks, :ks], Bs, Bt, o.k_final, step=o.step, samples=samples, target_mesh=target,
+                             vertices=vertices)
         return C, T, info["time_iterations"], info["time_final"]
     k = C0.shape[0]
     if o.refine == "icp":
         C, T, info = icp_refine(C0, Bs.truncate(k), Bt.truncate(k), samples=samples)
-        return C, T, info["time_iterations"], info["time_final"]
+        return C, (T if vertices is None else T[vertices]), info["time_iterations"], info["time_final"]
     t0 = time.perf_counter()
-    T = fmap_to_p2p(C0, Bs.truncate(k), Bt.truncate(k))
+    T = fmap_to_p2p(C0, Bs.truncate(k), Bt.truncate(k), vertices=vertices)
     return C0, T, 0.0, time.perf_counter() - t0
 
 # %% ../nbs/05b_pipeline.ipynb #b8a5e98c
@@ -399,10 +402,18 @@ def _match_prepared(source:TriMesh, target:TriMesh, o:MatchOptions, protocol:str
     # 5. refine the chosen map and convert it; many starts: the best few, each refined whole, scored again
     progress("refine")
     if o.start == "multi":
-        done = [(n, C0, *_refine(C0, Bs, Bt, o, target, C0.shape[0])) for n, C0, _ in ranked[:_REFINED_STARTS]]
-        final = [start_score(C, Bs, Bt, T) for _, _, C, T, _, _ in done]
+        cands = [ranked[i] for i in distinct_maps([C for _, C, _ in ranked], _DISTINCT)]   # one per basin
+        cands = [c for c in cands if c[2] >= cands[0][2] - _REFINE_GAP * abs(cands[0][2])][:_REFINED_STARTS]
+        # a big source with several candidates: each scored on a subset, the winner converted whole
+        v = score_subset(source.n_vertices) if len(cands) > 1 else None
+        done = [(n, C0, *_refine(C0, Bs, Bt, o, target, C0.shape[0], v)) for n, C0, _ in cands]
+        final = [start_score(C, Bs, Bt, T, v) for _, _, C, T, _, _ in done]
         name, C0, C, T, _, _ = done[int(np.argmax(final))]
         t_ref, t_conv = sum(d[4] for d in done), sum(d[5] for d in done)
+        if v is not None:
+            t1 = time.perf_counter()
+            T = fmap_to_p2p(C, Bs.truncate(C.shape[1]), Bt.truncate(C.shape[0]))
+            t_conv += time.perf_counter() - t1
         info.update(final_scores={d[0]: f for d, f in zip(done, final)}, chosen=name)
     else:
         C0 = fits[best][0]

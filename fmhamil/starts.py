@@ -9,17 +9,18 @@ import itertools
 import warnings
 
 import numpy as np
+import scipy.linalg as sla
 
 from .basis import Basis
 from .errors import OptionError, ShapeError
-from .fmap import FMapProblem, fmap_energy, solve_lbfgs
+from .fmap import FMapProblem, fmap_energy, fmap_hessian, fmap_rhs, solve_lbfgs
 from .mesh import TriMesh, takes_mesh
 from .pointmap import fmap_to_p2p, knn, zoomout
 from .validate import as_count, as_vertex_indices
 
 # %% auto #0
 __all__ = ['sign_starts', 'descriptor_starts', 'regularized_zoomout', 'coverage', 'spectral_residual', 'start_score',
-           'grow_starts', 'multistart']
+           'distinct_maps', 'score_subset', 'grow_starts', 'multistart']
 
 # %% ../nbs/05aa_starts.ipynb #st000006
 _MAX_SIGN_FUNCTIONS = 16      # 2**15 patterns: beyond this the exhaustive search is not cheap any more
@@ -50,6 +51,8 @@ def descriptor_starts(problem:FMapProblem, ks=(10, 15), alpha:float=1e-1, w_dcom
     return out
 
 # %% ../nbs/05aa_starts.ipynb #st000010
+_SUBSET = 10000      # vertices above which the starts work on a fixed random subset (target images, scores)
+
 def _pullback(X:np.ndarray, Y:np.ndarray, w:np.ndarray) -> np.ndarray:
     "C (k_t, k_s) minimising Σ w_i ‖X_i − Y_i C‖²: the functional map of sampled correspondences (X source rows, Y target rows of their images)."
     G = X.T @ (w[:, None] * X)
@@ -57,29 +60,36 @@ def _pullback(X:np.ndarray, Y:np.ndarray, w:np.ndarray) -> np.ndarray:
 
 def regularized_zoomout(C0, problem:FMapProblem, Bs:Basis, Bt:Basis, k_final:int=30, step:int=4, lam:float=1.0,
                         alpha:float=1e-1, w_dcomm:float=1e-1, w_orient:float=1.0, samples:int=1000, seed:int=0,
-                        maxiter:int=50) -> np.ndarray:
-    "Grow C0 (k × k) to k_final × k_final by ZoomOut steps of `step` functions, each step's map pulled towards low fit energy (weight 1/lam²)."
-    C = np.asarray(C0, float)
-    if C.ndim != 2 or C.shape[0] != C.shape[1]: raise ShapeError(f"C0 must be a square functional map, got shape {C.shape}.")
-    as_count(k_final, "k_final", C.shape[0], min(problem.k_s, problem.k_t), " (from C0's size up to the problem's)")
+                        target_samples:int=_SUBSET):
+    "Grow C0 (k × k, or a list of such starts) to k_final × k_final by ZoomOut steps of `step` functions, each step's map the exact minimiser of the fit energy plus ‖C − C_zo‖²·lam²; returns the same form."
+    many = isinstance(C0, (list, tuple))
+    starts = [np.asarray(C, float) for C in (C0 if many else [C0])]
+    for C in starts:
+        if C.ndim != 2 or C.shape[0] != C.shape[1]: raise ShapeError(f"C0 must be a square functional map, got shape {C.shape}.")
+        as_count(k_final, "k_final", C.shape[0], min(problem.k_s, problem.k_t), " (from C0's size up to the problem's)")
     as_count(step, "step")
     if not lam > 0: raise OptionError(f"lam must be > 0, got {lam!r}.")
-    n = Bs.n
-    rows = np.sort(np.random.default_rng(seed).choice(n, min(as_count(samples, "samples"), n), replace=False))
-    X, w = Bs.vectors[rows], Bs.mass[rows]
+    rng = np.random.default_rng(seed)
+    rows = np.sort(rng.choice(Bs.n, min(as_count(samples, "samples"), Bs.n), replace=False))
+    cols = np.arange(Bt.n) if Bt.n <= as_count(target_samples, "target_samples") else \
+        np.sort(rng.choice(Bt.n, target_samples, replace=False))
+    X, w, Y = Bs.vectors[rows], Bs.mass[rows], Bt.vectors[cols]
     ops = {kind: problem.operators(kind) for kind, wt in (("descr", w_dcomm), ("orient", w_orient)) if wt}
     cut = lambda kind, k: tuple(x[:, :k, :k] for x in ops[kind]) if kind in ops else None
-    k = C.shape[0]
-    while k < k_final:
-        T = knn(X[:, :k], Bt.vectors[:, :k] @ C)                       # images of the samples
-        k = min(k + step, k_final)
-        Cz = _pullback(X[:, :k], Bt.vectors[T, :k], w)
-        Q = FMapProblem.from_arrays(np.hstack([problem.A[:k], lam * np.eye(k)]), np.hstack([problem.B[:k], lam * Cz]),
-                                    problem.values_s[:k], problem.values_t[:k], D=cut("descr", k), O=cut("orient", k))
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", RuntimeWarning)           # a few iterations per step, on purpose
-            C, _ = solve_lbfgs(Q, alpha, w_dcomm, w_orient, C0=Cz, maxiter=maxiter)
-    return C
+    factors = {}                                   # size -> Cholesky factor of the step's Hessian, shared by the starts
+    out = []
+    for C in starts:
+        k = C.shape[0]
+        while k < k_final:
+            T = cols[knn(X[:, :k], Y[:, :k] @ C)]                          # images of the samples
+            k = min(k + step, k_final)
+            Cz = _pullback(X[:, :k], Bt.vectors[T, :k], w)
+            Q = FMapProblem.from_arrays(np.hstack([problem.A[:k], lam * np.eye(k)]), np.hstack([problem.B[:k], lam * Cz]),
+                                        problem.values_s[:k], problem.values_t[:k], D=cut("descr", k), O=cut("orient", k))
+            if k not in factors: factors[k] = sla.cho_factor(fmap_hessian(Q, alpha, w_dcomm, w_orient))   # λ² I: positive definite
+            C = sla.cho_solve(factors[k], fmap_rhs(Q)).reshape(k, k)
+        out.append(C)
+    return out if many else out[0]
 
 # %% ../nbs/05aa_starts.ipynb #st000012
 def coverage(p2p, target_mass) -> float:
@@ -101,29 +111,45 @@ def start_score(C, Bs:Basis, Bt:Basis, p2p, vertices=None) -> float:
     return coverage(p2p, Bt.mass) - spectral_residual(C, Bs, Bt, p2p, vertices)
 
 # %% ../nbs/05aa_starts.ipynb #st000014
+def distinct_maps(Cs, tol:float) -> list[int]:
+    "Indices of the maps of `Cs` (in order) that differ from every earlier kept one by ‖C − C'‖_F / ‖C'‖_F >= tol: one per basin."
+    if not tol >= 0: raise OptionError(f"tol must be >= 0, got {tol!r}.")
+    keep = []
+    for i, C in enumerate(Cs):
+        if all(np.linalg.norm(C - Cs[j]) >= tol * np.linalg.norm(Cs[j]) for j in keep): keep.append(i)
+    return keep
+
+def score_subset(n:int, score_vertices:int=_SUBSET) -> np.ndarray|None:
+    "The source vertices whose images the scores use: None (all) for n <= score_vertices, else a fixed random subset of that many (sorted)."
+    n, m = as_count(n, "n"), as_count(score_vertices, "score_vertices")
+    return None if n <= m else np.sort(np.random.default_rng(0).choice(n, m, replace=False))
+
 @takes_mesh
 def grow_starts(problem:FMapProblem, Bs:Basis, Bt:Basis, target:TriMesh|None=None, *, alpha:float=1e-1, w_dcomm:float=1e-1,
                 w_orient:float=1e-1, w_orient_grow:float=1.0, sign_m:int=8, sign_top:int=4, fit_ks=(10, 15),
-                k_grow:int=30, grow_step:int=4, lam:float=1.0, grow_maxiter:int=50, grow_samples:int=1000,
-                k_select:int=60, select_samples:int=1000, score_vertices:int=10000, maxiter:int=5000) -> list[tuple[str, np.ndarray, float]]:
-    "Every start, grown to k_select and scored: [(name, C (k_select, k_select), score)], best first; `target` lets ZoomOut's sampled steps walk its edges; scores use the images of at most `score_vertices` source vertices (a fixed random subset)."
+                k_grow:int=30, grow_step:int=4, lam:float=1.0, grow_samples:int=1000, merge_tol:float=0.05,
+                k_select:int=60, select_samples:int=1000, score_vertices:int=_SUBSET, maxiter:int=5000) -> list[tuple[str, np.ndarray, float]]:
+    "Every start, grown to k_select and scored: [(name, C (k_select, k_select), score)], best first; starts within `merge_tol` of an earlier one at k_grow share its result; `target` lets ZoomOut's sampled steps walk its edges; scores use the images of `score_subset(n, score_vertices)`."
     k_select = min(k_select, Bs.k, Bt.k)
     k_grow = min(k_grow, k_select, problem.k_s, problem.k_t)
     starts = [(f"sign{sign_m}.{r}", D) for r, D in
               enumerate(sign_starts(problem, min(sign_m, k_grow), sign_top, alpha, w_dcomm, w_orient_grow))]
     ks = [k for k in fit_ks if k <= k_grow]
     starts += [(f"fit{k}", C) for k, C in zip(ks, descriptor_starts(problem, ks, alpha, w_dcomm, w_orient, maxiter))]
-    n = Bs.n
-    v = None if n <= score_vertices else np.sort(np.random.default_rng(0).choice(n, score_vertices, replace=False))
-    out = []
-    for name, C0 in starts:
-        C = regularized_zoomout(C0, problem, Bs, Bt, k_grow, grow_step, lam, alpha, w_dcomm, w_orient_grow,
-                                grow_samples, maxiter=grow_maxiter)
+    v = score_subset(Bs.n, score_vertices)
+    grown = regularized_zoomout([C0 for _, C0 in starts], problem, Bs, Bt, k_grow, grow_step, lam, alpha, w_dcomm,
+                                w_orient_grow, grow_samples)
+    keep = distinct_maps(grown, merge_tol)             # starts that met at k_grow are grown on once
+    res = {}
+    for i in keep:
+        C = grown[i]
         if k_select > k_grow:
             C, T, _ = zoomout(C, Bs, Bt, k_select, step=2, samples=select_samples, target_mesh=target, vertices=v)
         else:
             T = fmap_to_p2p(C, Bs.truncate(k_grow), Bt.truncate(k_grow), vertices=v)
-        out.append((name, C, start_score(C, Bs, Bt, T, v)))
+        res[i] = (C, start_score(C, Bs, Bt, T, v))
+    rep = lambda i: next(j for j in keep if j == i or np.linalg.norm(grown[i] - grown[j]) < merge_tol * np.linalg.norm(grown[j]))
+    out = [(name, *res[rep(i)]) for i, (name, _) in enumerate(starts)]
     return sorted(out, key=lambda c: -c[2])          # stable: ties keep the order of the starts
 
 @takes_mesh

@@ -8,8 +8,9 @@ from fmhamil.basis import Basis, lbo_basis
 from fmhamil.data import load_pair, permute_vertices
 from fmhamil.descriptor import descriptors
 from fmhamil.errors import FmhamilError, NonFiniteError, NonManifoldError, OptionError, ShapeError
-from fmhamil.fmap import (FMapProblem, FunctionalMap, energy_terms, face_gradient, fmap_energy,
-                          multiplicative_operators, orientation_operators, solve_gd, solve_lbfgs, solve_rowwise)
+from fmhamil.fmap import (FMapProblem, FunctionalMap, energy_terms, face_gradient, fmap_energy, fmap_hessian, fmap_rhs,
+                          multiplicative_operators, orientation_operators, solve_exact, solve_fmap, solve_gd, solve_lbfgs,
+                          solve_rowwise)
 from fmhamil.mesh import TriMesh, face_areas, face_normals, icosphere, torus
 from fmhamil.operators import stiffness
 
@@ -146,6 +147,28 @@ def test_full_energy_solvers_agree():
     assert _rel(C_pl, C_lb) < 1e-6 and _rel(C_gd, C_lb) < 1e-6
     g0 = fmap_energy(np.eye(6), prob, 0.5, 0.2, 0.1, grad=True)[1]
     assert np.abs(fmap_energy(C_lb, prob, 0.5, 0.2, 0.1, grad=True)[1]).max() < 1e-7 * np.abs(g0).max()
+
+
+def test_exact_solver_is_the_minimiser_of_the_quadratic_form():
+    "E(C) = cᵀHc − 2 vec(BAᵀ)ᵀc + ‖B‖² for any C, the exact solution zeroes the gradient and L-BFGS reaches its energy."
+    prob = _random_problem(7, ks=6, kt=7, d=24, p=3)
+    X = np.random.default_rng(0).normal(size=(7, 6))
+    H, b = fmap_hessian(prob, 0.5, 0.2, 0.1), fmap_rhs(prob)
+    assert np.allclose(H, H.T) and np.linalg.eigvalsh(H).min() > 0
+    assert X.ravel() @ H @ X.ravel() - 2 * b @ X.ravel() + np.sum(prob.B ** 2) == pytest.approx(fmap_energy(X, prob, 0.5, 0.2, 0.1), rel=1e-12)
+    C_ex, i_ex = solve_exact(prob, 0.5, 0.2, 0.1)
+    C_lb, i_lb = solve_lbfgs(prob, 0.5, 0.2, 0.1, gtol=1e-8)
+    g0 = np.abs(fmap_energy(np.zeros((7, 6)), prob, 0.5, 0.2, 0.1, grad=True)[1]).max()
+    assert np.abs(fmap_energy(C_ex, prob, 0.5, 0.2, 0.1, grad=True)[1]).max() < 1e-9 * g0
+    assert _rel(C_lb, C_ex) < 1e-5 and i_ex["energy"] == pytest.approx(i_lb["energy"], rel=1e-9)
+    C_row, _ = solve_rowwise(prob, 0.5)                       # without operator terms: the row-wise solution
+    assert _rel(solve_fmap(prob, "exact", 0.5)[0], C_row) < 1e-9
+
+
+def test_exact_solver_refuses_a_large_problem():
+    prob = _random_problem(8, ks=70, kt=70, d=10, ops=False)
+    with pytest.raises(OptionError, match="at most 4096 unknowns.*lbfgs"):
+        solve_exact(prob, 0.1)
 
 
 def test_wolf_rowwise_and_lbfgs_agree_gd_approaches_from_above(wolf):

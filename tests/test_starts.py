@@ -9,7 +9,8 @@ from fmhamil.descriptor import descriptors
 from fmhamil.errors import OptionError, ShapeError
 from fmhamil.fmap import FMapProblem, fmap_energy
 from fmhamil.pointmap import fmap_to_p2p
-from fmhamil.starts import coverage, grow_starts, multistart, regularized_zoomout, sign_starts, spectral_residual, start_score
+from fmhamil.starts import (coverage, distinct_maps, grow_starts, multistart, regularized_zoomout, score_subset, sign_starts, spectral_residual,
+                            start_score)
 
 
 @pytest.fixture(scope="module")
@@ -52,6 +53,48 @@ def test_regularized_zoomout_keeps_the_exact_map(self_problem, bases):
         regularized_zoomout(np.eye(6)[:4], self_problem, B, B)
     with pytest.raises(OptionError, match="lam"):
         regularized_zoomout(np.eye(6), self_problem, B, B, lam=0.0)
+
+
+def test_regularized_zoomout_grows_a_list_of_starts_as_each_alone(pair, bases):
+    "Starts grown together (one factorisation per size) equal each grown alone; a target subset still gives a map of the right size."
+    Bs, Bt = bases
+    prob = _problem(pair.source, pair.target, Bs, Bt)
+    starts = [np.diag([1.0, -1, 1, 1, -1, 1, 1, 1]), np.eye(10)]
+    together = regularized_zoomout(starts, prob, Bs, Bt, k_final=24)
+    alone = [regularized_zoomout(C, prob, Bs, Bt, k_final=24) for C in starts]
+    assert len(together) == 2 and all(np.array_equal(a, b) for a, b in zip(together, alone))
+    sub = regularized_zoomout(np.eye(10), prob, Bs, Bt, k_final=24, target_samples=600)
+    assert sub.shape == (24, 24) and np.isfinite(sub).all()
+    with pytest.raises(ShapeError, match="square"):
+        regularized_zoomout([np.eye(6), np.eye(6)[:4]], prob, Bs, Bt)
+
+
+def test_distinct_maps_keeps_one_map_per_basin():
+    A, B = np.eye(5), np.diag([1.0, -1, 1, -1, 1])
+    assert distinct_maps([A, 1.01 * A, B, B + 0.001], 0.05) == [0, 2]
+    assert distinct_maps([A, 1.01 * A], 0.0) == [0, 1]
+    with pytest.raises(OptionError, match="tol"):
+        distinct_maps([A], -1)
+
+
+def test_grow_starts_merges_starts_that_meet(pair, bases):
+    "Starts that meet after the regularised ZoomOut share one result (same map, same score); all six are listed; the best basin is kept."
+    Bs, Bt = bases
+    prob = _problem(pair.source, pair.target, Bs, Bt)
+    ranked = grow_starts(prob, Bs, Bt, pair.target)
+    alone = grow_starts(prob, Bs, Bt, pair.target, merge_tol=0.0)      # nothing merged: every start grown on its own
+    assert len(ranked) == len(alone) == 6 and {n for n, _, _ in ranked} == {n for n, _, _ in alone}
+    groups = {}
+    for n, C, s in ranked: groups.setdefault(id(C), set()).add(s)
+    assert len(groups) < 6 and all(len(g) == 1 for g in groups.values())   # this symmetric pair has starts that meet
+    assert len({id(C) for _, C, _ in alone}) == 6
+    assert ranked[0][2] == pytest.approx(alone[0][2], abs=1e-3)
+
+
+def test_score_subset():
+    assert score_subset(500, 1000) is None
+    v = score_subset(5000, 1000)
+    assert v.size == 1000 and np.all(np.diff(v) > 0) and v.max() < 5000 and np.array_equal(v, score_subset(5000, 1000))
 
 
 def test_coverage_and_residual(pair, bases):
@@ -99,7 +142,9 @@ def test_match_default_uses_the_starts_and_any_basis(pair):
     r = fmhamil.match(pair.source, pair.target, cache=False)
     assert r.info["chosen"] in r.info["start_scores"] and r.C_init.shape == (60, 60)
     fs, ss = r.info["final_scores"], r.info["start_scores"]
-    assert list(fs) == list(ss)[:3] and fs[r.info["chosen"]] == max(fs.values())   # the best three, refined, rescored
+    best = max(ss.values())                  # refined and rescored: the best start and distinct ones scoring close to it
+    assert 1 <= len(fs) <= 3 and list(fs)[0] == list(ss)[0] and fs[r.info["chosen"]] == max(fs.values())
+    assert all(ss[n] >= best - fmhamil.pipeline._REFINE_GAP * abs(best) for n in fs)
     assert list(ss.values()) == sorted(ss.values(), reverse=True)
     assert fmhamil.geodesic_error(pair.target, r.p2p, pair.gt).mean() < 0.03
     f = fmhamil.match(pair.source, pair.target, start="fit", cache=False)
