@@ -42,6 +42,15 @@ def test_self_map_is_identity(pair):
     assert np.mean(f.p2p == np.arange(S.n_vertices)) >= 0.99 and f.info["chosen"] == "preserving"
 
 
+def test_exact_solver_in_the_pipeline(pair):
+    "solver='exact' (the direct solution of the quadratic energy) fits the one-fit pipeline as L-BFGS does; too large a k is refused."
+    r = match(pair.source, pair.target, start="fit", solver="exact", cache=False)
+    assert r.params["solver"] == "exact" and r.info["solver"]["solver"] == "exact"
+    assert _error(pair.target, r.p2p, pair.gt).mean() < SYNTHETIC_MEAN_BOUND
+    with pytest.raises(OptionError, match="at most 4096 unknowns"):
+        match(pair.source, pair.target, start="fit", solver="exact", k=70, cache=False)
+
+
 def test_synthetic_accuracy_bound(pair, default_result):
     e = _error(pair.target, default_result.p2p, pair.gt)
     assert e.mean() < SYNTHETIC_MEAN_BOUND
