@@ -111,13 +111,19 @@ def start_score(C, Bs:Basis, Bt:Basis, p2p, vertices=None) -> float:
     return coverage(p2p, Bt.mass) - spectral_residual(C, Bs, Bt, p2p, vertices)
 
 # %% ../nbs/05aa_starts.ipynb #st000014
+def _basins(Cs, tol:float) -> list[int]:
+    "For each map of `Cs`, the first earlier kept map within ‖C − C'‖_F / ‖C'‖_F < tol of it, or itself (then it is kept)."
+    if not tol >= 0: raise OptionError(f"tol must be >= 0, got {tol!r}.")
+    rep, keep = [], []
+    for i, C in enumerate(Cs):
+        r = next((j for j in keep if np.linalg.norm(C - Cs[j]) < tol * np.linalg.norm(Cs[j])), i)
+        if r == i: keep.append(i)
+        rep.append(r)
+    return rep
+
 def distinct_maps(Cs, tol:float) -> list[int]:
     "Indices of the maps of `Cs` (in order) that differ from every earlier kept one by ‖C − C'‖_F / ‖C'‖_F >= tol: one per basin."
-    if not tol >= 0: raise OptionError(f"tol must be >= 0, got {tol!r}.")
-    keep = []
-    for i, C in enumerate(Cs):
-        if all(np.linalg.norm(C - Cs[j]) >= tol * np.linalg.norm(Cs[j]) for j in keep): keep.append(i)
-    return keep
+    return [i for i, r in enumerate(_basins(Cs, tol)) if r == i]
 
 def score_subset(n:int, score_vertices:int=_SUBSET) -> np.ndarray|None:
     "The source vertices whose images the scores use: None (all) for n <= score_vertices, else a fixed random subset of that many (sorted)."
@@ -139,17 +145,16 @@ def grow_starts(problem:FMapProblem, Bs:Basis, Bt:Basis, target:TriMesh|None=Non
     v = score_subset(Bs.n, score_vertices)
     grown = regularized_zoomout([C0 for _, C0 in starts], problem, Bs, Bt, k_grow, grow_step, lam, alpha, w_dcomm,
                                 w_orient_grow, grow_samples)
-    keep = distinct_maps(grown, merge_tol)             # starts that met at k_grow are grown on once
+    rep = _basins(grown, merge_tol)                    # starts that met at k_grow are grown on once
     res = {}
-    for i in keep:
+    for i in sorted(set(rep)):
         C = grown[i]
         if k_select > k_grow:
             C, T, _ = zoomout(C, Bs, Bt, k_select, step=2, samples=select_samples, target_mesh=target, vertices=v)
         else:
             T = fmap_to_p2p(C, Bs.truncate(k_grow), Bt.truncate(k_grow), vertices=v)
         res[i] = (C, start_score(C, Bs, Bt, T, v))
-    rep = lambda i: next(j for j in keep if j == i or np.linalg.norm(grown[i] - grown[j]) < merge_tol * np.linalg.norm(grown[j]))
-    out = [(name, *res[rep(i)]) for i, (name, _) in enumerate(starts)]
+    out = [(name, *res[rep[i]]) for i, (name, _) in enumerate(starts)]
     return sorted(out, key=lambda c: -c[2])          # stable: ties keep the order of the starts
 
 @takes_mesh
