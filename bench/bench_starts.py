@@ -7,7 +7,11 @@
     python bench/bench_starts.py faust --split all --name multi         # every ordered pair of different subjects
     python bench/bench_starts.py reg --name multi                       # wolf0->wolf2, david0->david1, FAUST 000->007
 
-Trailing key=value pairs are MatchOptions overrides. The lists are those of `fmhamil benchmark` (benchmark_pairs,
+Trailing key=value pairs are MatchOptions overrides; with another basis (basis=hamiltonian beta=1, basis=hybrid
+share=0.33, ...) each shape's basis of that kind is cached too and the descriptors still come from its LBO basis,
+as `match` computes them; potential=adaptive runs `match` on the meshes (its rounds need the maps both ways).
+Every row also holds `pair_score`, the ground-truth-free score of the map in the LBO basis that `match_best`
+compares (bench/bench_hamiltonian.py reads it for the per-pair choice); --save-maps keeps each map (.npy). The lists are those of `fmhamil benchmark` (benchmark_pairs,
 seed 0; TOSCA_r: every intra-class pair of the split). Per pair and in total: mean error / sqrt(area) x100, % of rows
 within 0.1, the chosen start, seconds of `match` with the bases given (the bases are per-shape work, cached under
 --cache). Rows go to OUT/NAME_COLLECTION_SPLIT.jsonl (resumed); with --pyfm CSV (bench_pyfm_lists.py's output),
@@ -20,6 +24,9 @@ import numpy as np
 
 import fmhamil
 from fmhamil.basis import lbo_basis
+from fmhamil.descriptor import descriptors
+from fmhamil.pipeline import MatchOptions, pair_score
+from fmhamil.registry import compute_basis
 from fmhamil.data import read_ground_truth
 from fmhamil.datasets import benchmark_pairs
 from fmhamil.evaluation import geodesic_error
@@ -52,8 +59,9 @@ def main():
     ap.add_argument("--out", default="bench_starts_out")
     ap.add_argument("--cache", default="bench_starts_out/bases")
     ap.add_argument("--pyfm", help="pyfm.csv of bench_pyfm_lists.py on the same list")
+    ap.add_argument("--save-maps", action="store_true", help="keep each map as OUT/maps/NAME_COLLECTION_PAIR.npy")
     ap.add_argument("options", nargs="*", help="key=value MatchOptions overrides")
-    a = ap.parse_args()
+    a = ap.parse_intermixed_args()       # options may follow the flags, as in the examples above
     over = {}
     for kv in a.options:
         k, v = kv.split("=", 1)
@@ -65,6 +73,9 @@ def main():
     rows = [json.loads(l) for l in path.open()] if path.exists() else []
     done = {r["pair"] for r in rows}
     kf = max(over.get("k_final", 150), 60)
+    o = MatchOptions(**over)
+    adaptive = o.potential == "adaptive"
+    if a.save_maps: (out / "maps").mkdir(exist_ok=True)
     for s, t, gt in pair_list(data, a.collection, a.split, None if a.pairs == "all" else int(a.pairs)):
         name = f"{Path(s).stem}->{Path(t).stem}"
         if name in done: continue
@@ -72,13 +83,20 @@ def main():
             warnings.simplefilter("ignore")
             S, T = load_mesh(s), load_mesh(t)
             Ps, Pt = prepare_mesh(S), prepare_mesh(T)
-            Bs, Bt = (lbo_basis(P.mesh, 200, cache=cache).truncate(kf) for P in (Ps, Pt))
+            Ls, Lt = (lbo_basis(P.mesh, 200, cache=cache).truncate(kf) for P in (Ps, Pt))
+            if o.basis == "lbo" or adaptive: Bs, Bt = Ls, Lt
+            else: Bs, Bt = (compute_basis(P.mesh, o.basis, kf, cache=cache, **o.basis_settings) for P in (Ps, Pt))
+            F = (descriptors(Ls, o.descriptors, o.n_descr, n_keep=o.n_keep), descriptors(Lt, o.descriptors, o.n_descr, n_keep=o.n_keep))
             G = read_ground_truth(gt if isinstance(gt, str) else list(gt), S, T, source_path=s, target_path=t)
             t0 = time.perf_counter()
-            c = fmhamil.match(Ps.mesh, Pt.mesh, basis_source=Bs, basis_target=Bt, cache=False, **over)
+            if adaptive: c = fmhamil.match(Ps.mesh, Pt.mesh, descriptors=F, cache=cache, **over)
+            else: c = fmhamil.match(Ps.mesh, Pt.mesh, basis_source=Bs, basis_target=Bt, descriptors=F, cache=False, **over)
             dt = time.perf_counter() - t0
             e = geodesic_error(T, Pt.to_given(c.p2p[Ps.index]), G)
-        r = dict(pair=name, mean=100 * float(e.mean()), acc=100 * float((e <= 0.1).mean()), sec=dt, chosen=c.info.get("chosen"))
+            score = pair_score(Ps.mesh, Pt.mesh, c.p2p, bases=(Ls, Lt))
+        if a.save_maps: np.save(out / "maps" / f"{a.name}_{a.collection}_{name}.npy", c.p2p)
+        r = dict(pair=name, mean=100 * float(e.mean()), acc=100 * float((e <= 0.1).mean()), sec=dt, chosen=c.info.get("chosen"),
+                 pair_score=score)
         rows.append(r)
         with path.open("a") as f: f.write(json.dumps(r) + "\n")
         print(f"  {a.name:<12} {name:<26} mean {r['mean']:6.2f}  within 0.1 {r['acc']:5.1f} %  {dt:5.2f} s  {r['chosen']}", flush=True)

@@ -8,11 +8,12 @@ __all__ = ['ConvergenceError', 'DataNotFoundError', 'FmhamilError', 'MeshError',
            'PreparedMesh', 'TriMesh', 'as_mesh', 'icosphere', 'load_mesh', 'mesh_report', 'prepare_mesh', 'save_mesh',
            'torus', 'validate_mesh', 'laplacian', 'mass', 'stiffness', 'gaussian_curvature', 'mean_curvature',
            'GroundTruth', 'ShapePair', 'load_pair', 'permute_vertices', 'read_ground_truth', 'synthetic_pair',
-           'PairSpec', 'benchmark_pairs', 'collection_pairs', 'Basis', 'ReducedHamiltonian', 'hamiltonian_basis',
-           'hamiltonian_potential', 'lbo_basis', 'cmm_basis', 'BASES', 'BasisKind', 'compute_basis', 'register_basis',
-           'descriptors', 'hks', 'wks', 'FMapProblem', 'FunctionalMap', 'solve_fmap', 'fmap_to_p2p', 'icp_refine',
-           'knn', 'p2p_to_fmap', 'zoomout', 'PRESETS', 'Correspondence', 'MatchOptions', 'match', 'orientation_score',
-           'accuracy_curve', 'geodesic_distances', 'geodesic_error', 'pair_geodesics', 'summary']
+           'PairSpec', 'benchmark_pairs', 'collection_pairs', 'Basis', 'ReducedHamiltonian', 'beta_to_mu',
+           'hamiltonian_basis', 'hamiltonian_potential', 'hybrid_basis', 'lbo_basis', 'cmm_basis', 'BASES', 'BasisKind',
+           'compute_basis', 'register_basis', 'descriptors', 'hks', 'wks', 'FMapProblem', 'FunctionalMap', 'solve_fmap',
+           'fmap_to_p2p', 'icp_refine', 'knn', 'p2p_to_fmap', 'zoomout', 'PRESETS', 'Correspondence', 'MatchOptions',
+           'match', 'match_best', 'orientation_score', 'pair_score', 'accuracy_curve', 'geodesic_distances',
+           'geodesic_error', 'pair_geodesics', 'summary']
 
 # %% ../nbs/index.ipynb #1d0e0009
 from .errors import (ConvergenceError, DataNotFoundError, FmhamilError, MeshError, MeshFileError, OptionError,
@@ -23,13 +24,13 @@ from .operators import laplacian, mass, stiffness
 from .curvature import gaussian_curvature, mean_curvature
 from .data import GroundTruth, ShapePair, load_pair, permute_vertices, read_ground_truth, synthetic_pair
 from .datasets import PairSpec, benchmark_pairs, collection_pairs
-from .basis import Basis, ReducedHamiltonian, hamiltonian_basis, hamiltonian_potential, lbo_basis
+from .basis import Basis, ReducedHamiltonian, beta_to_mu, hamiltonian_basis, hamiltonian_potential, hybrid_basis, lbo_basis
 from .cmm import cmm_basis
 from .registry import BASES, BasisKind, compute_basis, register_basis
 from .descriptor import descriptors, hks, wks
 from .fmap import FMapProblem, FunctionalMap, solve_fmap
 from .pointmap import fmap_to_p2p, icp_refine, knn, p2p_to_fmap, zoomout
-from .pipeline import PRESETS, Correspondence, MatchOptions, match, orientation_score
+from .pipeline import PRESETS, Correspondence, MatchOptions, match, match_best, orientation_score, pair_score
 from .evaluation import accuracy_curve, geodesic_distances, geodesic_error, pair_geodesics, summary
 
 _all_ = ["ConvergenceError", "DataNotFoundError", "FmhamilError", "MeshError", "MeshFileError", "OptionError", "ShapeError",
@@ -37,10 +38,10 @@ _all_ = ["ConvergenceError", "DataNotFoundError", "FmhamilError", "MeshError", "
          "validate_mesh", "laplacian", "mass", "stiffness", "gaussian_curvature", "mean_curvature",
          "GroundTruth", "ShapePair", "load_pair", "permute_vertices", "read_ground_truth", "synthetic_pair",
          "PairSpec", "benchmark_pairs", "collection_pairs",
-         "Basis", "ReducedHamiltonian", "hamiltonian_basis", "hamiltonian_potential", "lbo_basis", "cmm_basis",
+         "Basis", "ReducedHamiltonian", "beta_to_mu", "hamiltonian_basis", "hamiltonian_potential", "hybrid_basis", "lbo_basis", "cmm_basis",
          "BASES", "BasisKind", "compute_basis", "register_basis", "descriptors", "hks", "wks",
          "FMapProblem", "FunctionalMap", "solve_fmap", "fmap_to_p2p", "icp_refine", "knn", "p2p_to_fmap", "zoomout",
-         "PRESETS", "Correspondence", "MatchOptions", "match", "orientation_score",
+         "PRESETS", "Correspondence", "MatchOptions", "match", "match_best", "orientation_score", "pair_score",
          "accuracy_curve", "geodesic_distances", "geodesic_error", "pair_geodesics", "summary"]
 
 # %% ../nbs/index.ipynb #1d0e0010

@@ -22,7 +22,8 @@ from .validate import as_vertex_array
 
 # %% auto #0
 __all__ = ['POTENTIALS', 'NORMALIZATIONS', 'Basis', 'as_basis', 'unit_operators', 'lbo_basis', 'hamiltonian_potential',
-           'participation', 'hamiltonian_basis', 'ReducedHamiltonian', 'principal_angles']
+           'participation', 'hamiltonian_basis', 'weyl_eigenvalue', 'beta_to_mu', 'mu_to_beta', 'hybrid_basis',
+           'ReducedHamiltonian', 'principal_angles']
 
 # %% ../nbs/03c_basis.ipynb #d12655da
 @dataclass(eq=False)
@@ -31,7 +32,7 @@ class Basis:
     vectors: np.ndarray
     values: np.ndarray
     mass: np.ndarray
-    kind: str = "lbo"                  # "lbo", "hamiltonian", "cmm"
+    kind: str = "lbo"                  # "lbo", "hamiltonian", "hybrid", "cmm"
     mu: float = 0.0
     potential: np.ndarray|None = None   # (n,) the potential v actually used (after normalisation)
     potential_name: str|None = None
@@ -77,7 +78,7 @@ class Basis:
         return float(np.abs(G - np.eye(self.k)).max())
 
     def __repr__(self):
-        mu = f", mu={self.mu:g}, potential={self.potential_name!r}" if self.kind == "hamiltonian" else ""
+        mu = f", mu={self.mu:g}, potential={self.potential_name!r}" if self.kind in ("hamiltonian", "hybrid") else ""
         return f"Basis({self.kind}, n={self.n}, k={self.k}{mu})"
 
 # %% ../nbs/03c_basis.ipynb #c3b00002
@@ -207,6 +208,52 @@ def hamiltonian_basis(mesh:TriMesh, k:int, mu:float, potential="gaussian", smoot
               dict(info, smooth=float(smooth), normalize=normalize))
     _save_basis(path, B)
     return B
+
+# %% ../nbs/03c_basis.ipynb #c3b10002
+def weyl_eigenvalue(k:int) -> float:
+    "λ_k ≈ 4πk: Weyl's estimate of the k-th Laplace–Beltrami eigenvalue of a unit-area surface."
+    k = int(k)
+    if k < 1: raise OptionError(f"k must be a positive number of functions, got {k}.")
+    return 4.0 * np.pi * k
+
+def beta_to_mu(beta:float, k:int) -> float:
+    "μ = β·λ_k (Weyl's λ_k of a unit-area surface, k the basis size): the potential's height relative to the spectrum used."
+    beta = float(beta)
+    if not np.isfinite(beta): raise OptionError(f"beta must be a finite number, got {beta}.")
+    return beta * weyl_eigenvalue(k)
+
+def mu_to_beta(mu:float, k:int) -> float:
+    "β = μ / λ_k, the inverse of `beta_to_mu`."
+    return float(mu) / weyl_eigenvalue(k)
+
+# %% ../nbs/03c_basis.ipynb #c3b10005
+_HYBRID_RANK_TOL = 1e-8     # smallest kept Gram eigenvalue of R (relative) accepted: below it R is round-off
+
+@takes_mesh
+def hybrid_basis(mesh:TriMesh, k:int, mu:float, share:float=0.2, potential="gaussian", smooth:float=0.0,
+                 normalize:str="minmax", cache=None) -> Basis:
+    "k functions: the first k − round(share·k) LBO eigenfunctions, then the round(share·k) dominant directions of the first k Hamiltonian eigenfunctions (of W + mu·A·diag(v)) outside their span, A-orthonormal and Ritz-rotated on W."
+    share = float(share)
+    if not 0 < share < 1: raise OptionError(f"share must be between 0 and 1 (the fraction of Hamiltonian functions), got {share!r}.")
+    k = int(k); kh = int(round(share * k)); kl = k - kh
+    if kh < 1 or kl < 1: raise OptionError(f"share = {share} of k = {k} functions leaves {kh} Hamiltonian and {kl} LBO functions; both need at least one.")
+    t0 = time.perf_counter()
+    Phi = lbo_basis(mesh, kl, cache=cache)
+    Psi = hamiltonian_basis(mesh, k, mu, potential, smooth, normalize, cache=cache)
+    _, W, a, _ = unit_operators(mesh)
+    P, R = Phi.vectors, Psi.vectors
+    for _ in range(2): R = R - P @ (P.T @ (a[:, None] * R))
+    g, U = np.linalg.eigh(R.T @ (a[:, None] * R))
+    g, U = g[::-1][:kh], U[:, ::-1][:, :kh]                    # the kh dominant directions outside the LBO span
+    if g[-1] <= _HYBRID_RANK_TOL:
+        raise NonFiniteError(f"the Hamiltonian functions at mu = {mu:g} leave only {int((g > _HYBRID_RANK_TOL).sum())} directions "
+                             f"outside the first {kl} LBO functions, {kh} needed; check the mesh (fmhamil.mesh_report) or lower share.")
+    R = R @ (U / np.sqrt(g))                                   # A-orthonormal
+    theta, V = np.linalg.eigh(R.T @ (W @ R))                   # Rayleigh–Ritz on W in the added span
+    Q = fix_signs(R @ V, a)
+    return Basis(np.hstack([P, Q]), np.r_[Phi.values, theta], a, "hybrid", float(mu), Psi.potential, Psi.potential_name,
+                 mesh.key, Phi.scale, dict(n_lbo=kl, n_hamiltonian=kh, share=share, smooth=float(smooth), normalize=normalize,
+                                           outside=float(np.sqrt(g[-1])), time=time.perf_counter() - t0))
 
 # %% ../nbs/03c_basis.ipynb #1ec6c0a7
 class ReducedHamiltonian:

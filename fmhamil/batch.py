@@ -205,10 +205,10 @@ def load_shape(path:str) -> Shape:
     except FmhamilError as e: raise _tagged(e, f"loading {Path(path).name}") from None
     return Shape(str(path), prepared, time.perf_counter() - t0)
 
-def shape_basis(shape:Shape, kind:str, k:int, mu:float|None, potential, normalize:str, cache=False) -> Timed:
-    "Task: the basis `kind` of `k` functions on one shape (`fmhamil.registry.compute_basis`)."
+def shape_basis(shape:Shape, kind:str, k:int, settings:dict, cache=False) -> Timed:
+    "Task: the basis `kind` of `k` functions on one shape with the kind's resolved `settings` (`fmhamil.registry.compute_basis`)."
     t0 = time.perf_counter()
-    try: B = compute_basis(shape.mesh, kind, k, mu, potential, normalize, cache)
+    try: B = compute_basis(shape.mesh, kind, k, cache=cache, **settings)
     except FmhamilError as e: raise _tagged(e, f"{kind} basis of {Path(shape.path).name}") from None
     return Timed(B, time.perf_counter() - t0)
 
@@ -342,11 +342,11 @@ def plan_sweep(pairs:list[PairSpec], settings:list[Setting], protocol:str="defau
             for role, path in (("s", spec.source), ("t", spec.target)):
                 stem, tok = Path(path).stem, _token(run, path)
                 shape = add(f"load-{stem}-{tok}", load_shape, path)
-                lbo = add(f"basis-{stem}-lbo{k}-{tok}", shape_basis, shape, "lbo", k, None, None, None, cache)
+                lbo = add(f"basis-{stem}-lbo{k}-{tok}", shape_basis, shape, "lbo", k, {}, cache)
                 if s.basis == "lbo": B = lbo
                 else:
                     st = p.basis_settings                 # the parameters this kind reads, resolved
-                    bp = dict(kind=s.basis, k=k, mu=st.get("mu"), potential=st.get("potential"), normalize=st.get("normalize"))
+                    bp = dict(kind=s.basis, k=k, settings=st)
                     B = add(f"basis-{stem}-{s.key}-k{k}-{_token(run, path, bp)}", shape_basis, shape, *bp.values(), cache)
                 F = add(f"descriptors-{stem}-{p.descriptors}{p.n_descr}-{_token(run, path, k, p.descriptors, p.n_descr, p.n_keep)}",
                         shape_descriptors, lbo, p.descriptors, p.n_descr, p.n_keep)

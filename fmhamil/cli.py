@@ -18,8 +18,8 @@ import numpy as np
 from .errors import ConvergenceError, DataNotFoundError, FmhamilError, OptionError, ShapeError
 
 # %% auto #0
-__all__ = ['NORMALIZATION', 'DEMO_LABELS', 'progress', 'say', 'StageProgress', 'read_map', 'write_map_txt', 'cmd_info',
-           'cmd_basis', 'cmd_match', 'cmd_evaluate', 'cmd_table1', 'cmd_sweep', 'cmd_benchmark', 'cmd_demo',
+__all__ = ['NORMALIZATION', 'DEMO_LABELS', 'DEMO_PROTOCOLS', 'progress', 'say', 'StageProgress', 'read_map', 'write_map_txt',
+           'cmd_info', 'cmd_basis', 'cmd_match', 'cmd_evaluate', 'cmd_table1', 'cmd_sweep', 'cmd_benchmark', 'cmd_demo',
            'add_match_options', 'match_overrides', 'build_parser', 'main']
 
 # %% ../nbs/09_cli.ipynb #45053f1d
@@ -131,16 +131,17 @@ def cmd_info(args) -> dict:
 
 def cmd_basis(args) -> dict:
     from fmhamil.mesh import load_mesh, prepare_mesh
-    from fmhamil.basis import hamiltonian_basis
+    from fmhamil.basis import beta_to_mu, hamiltonian_basis
     from fmhamil.registry import basis_kind, compute_basis
     P = prepare_mesh(load_mesh(args.mesh, strict=args.strict), args.strict)
     cache = None if args.cache else False
     t = time.perf_counter()
     if args.smooth and args.basis != "hamiltonian": raise OptionError("--smooth smooths the Hamiltonian's potential; use it with --basis hamiltonian.")
     if args.basis == "hamiltonian" and args.smooth:
-        s = basis_kind("hamiltonian").settings(mu=args.mu, potential=args.potential, normalize=args.normalize)
-        B = hamiltonian_basis(P.mesh, args.k, s["mu"], potential=s["potential"], smooth=args.smooth, normalize=s["normalize"], cache=cache)
-    else: B = compute_basis(P.mesh, args.basis, args.k, args.mu, args.potential, args.normalize, cache)
+        s = basis_kind("hamiltonian").settings(mu=args.mu, beta=args.beta, potential=args.potential, normalize=args.normalize)
+        mu = beta_to_mu(s["beta"], args.k) if s["beta"] is not None else s["mu"]
+        B = hamiltonian_basis(P.mesh, args.k, mu, potential=s["potential"], smooth=args.smooth, normalize=s["normalize"], cache=cache)
+    else: B = compute_basis(P.mesh, args.basis, args.k, args.mu, args.potential, args.normalize, cache, beta=args.beta, share=args.share)
     el = time.perf_counter() - t
     # rows in the file's numbering: a merged or dropped vertex repeats its stand-in's row with zero mass, so Φᵀ A Φ = I still
     own = P.kept[P.index] == np.arange(P.given.n_vertices)
@@ -304,59 +305,64 @@ def _sweep_pairs(args) -> list:
 
 # %% ../nbs/09_cli.ipynb #3c05f18c
 DEMO_LABELS = {"lbo": "LBO", "hamiltonian": "Hamiltonian"}
+DEMO_PROTOCOLS = {"default": "", "paper": ", paper protocol"}       # the rows: every basis under each protocol
 
 def _demo_report(out_dir:Path, pair, rows:list, errs:dict, maps:dict, fmaps:dict, curves:dict) -> list:
-    "The demo's figures and HTML report (functions of fmhamil.report); returns the paths written."
+    "The demo's figures and HTML report (functions of fmhamil.report; the dicts keyed by row label); returns the paths written."
     from fmhamil import report
-    lab = DEMO_LABELS
     f = dict(accuracy=out_dir / "accuracy_curves.png", heatmaps=out_dir / "error_heatmaps.png",
              texture=out_dir / "texture_transfer.png", fmaps=out_dir / "functional_maps.png")
-    report.accuracy_figure({lab[b]: c for b, c in curves.items()}, f["accuracy"], title=f"synthetic pair ({pair.source.n_vertices} vertices)")
-    report.error_heatmap_figure(pair.source, {lab[b]: e for b, e in errs.items()}, f["heatmaps"],
-                                title="geodesic error on the source (0 to 0.25 of sqrt(area))")
-    report.texture_figure(pair.source, pair.target, {"ground truth": pair.gt, **{lab[b]: p for b, p in maps.items()}},
-                          path=f["texture"], title="texture transfer source -> target")
+    report.accuracy_figure(curves, f["accuracy"], title=f"synthetic pair ({pair.source.n_vertices} vertices)")
+    report.error_heatmap_figure(pair.source, errs, f["heatmaps"], title="geodesic error on the source (0 to 0.25 of sqrt(area))")
+    report.texture_figure(pair.source, pair.target, {"ground truth": pair.gt, **maps}, path=f["texture"],
+                          title="texture transfer source -> target")
     mats = {}
     for b, (C0, C) in fmaps.items():
-        mats[f"{lab[b]}: fit ({C0.shape[0]}x{C0.shape[1]})"] = C0
-        mats[f"{lab[b]}: after ZoomOut ({C.shape[0]}x{C.shape[1]})"] = C
+        mats[f"{b}: fit ({C0.shape[0]}x{C0.shape[1]})"] = C0
+        mats[f"{b}: refined ({C.shape[0]}x{C.shape[1]})"] = C
     report.fmap_figure(mats, path=f["fmaps"], ncols=2, title="|C| before and after refinement")
-    table = [{"basis": lab[r["basis"]], "mean error": r["mean"], "median": r["median"], "% within 0.05": 100 * r["at_0.05"],
+    table = [{"map": r["label"], "mean error": r["mean"], "median": r["median"], "% within 0.05": 100 * r["at_0.05"],
               "% within 0.1": 100 * r["at_0.1"], "% within 0.25": 100 * r["at_0.25"], "time (s)": r["seconds"]} for r in rows]
     html = report.html_report(out_dir / "report.html", "fmhamil demo: LBO vs Hamiltonian basis on the synthetic pair", [
         ("Result", [f"{pair!r}. Errors: geodesic distance on the target between the matched and the true vertex, "
-                    "divided by sqrt(target area); the default pipeline (match(), protocol 'default').", table]),
+                    "divided by sqrt(target area). Each basis with the default pipeline (match(), protocol 'default') "
+                    "and with the paper's (protocol 'paper': one fit at k = 100, ICP).", table]),
         ("Accuracy curves (as the paper's Fig. 5)", [f["accuracy"]]),
         ("Geodesic error heat maps (Figs. 7-8)", [f["heatmaps"]]),
         ("Texture transfer (Fig. 6)", [f["texture"]]),
         ("Functional maps before and after refinement (Fig. 4)", [f["fmaps"]])])
     return [*f.values(), html]
 
+def _demo_file(basis:str, protocol:str) -> str:
+    return f"map_{basis}.npz" if protocol == "default" else f"map_{basis}_{protocol}.npz"
+
 def cmd_demo(args) -> dict:
-    "Synthetic pair -> LBO and Hamiltonian correspondences -> normalised geodesic errors, table, JSON, maps, figures, HTML."
+    "Synthetic pair -> LBO and Hamiltonian correspondences (default and paper protocol) -> normalised geodesic errors, table, JSON, maps, figures, HTML."
     from fmhamil.data import synthetic_pair
     from fmhamil.evaluation import accuracy_curve, geodesic_error, summary
     from fmhamil.pipeline import match
     t_start = time.perf_counter()
     out_dir = Path(args.out); out_dir.mkdir(parents=True, exist_ok=True)
-    bar = progress(total=4, desc="demo", quiet=args.quiet)
+    runs = [(b, p) for p in DEMO_PROTOCOLS for b in DEMO_LABELS]
+    bar = progress(total=len(runs) + 2, desc="demo", quiet=args.quiet)
     bar.set_postfix_str("synthetic pair")
     pair = synthetic_pair(n_vertices=args.n_vertices, seed=args.seed)
     bar.update()
     rows, curves, errs, maps, fmaps = [], {}, {}, {}, {}
-    for basis in DEMO_LABELS:
-        bar.set_postfix_str(f"{basis}: match and evaluate")
+    for basis, protocol in runs:
+        label = DEMO_LABELS[basis] + DEMO_PROTOCOLS[protocol]
+        bar.set_postfix_str(f"{label}: match and evaluate")
         t = time.perf_counter()
-        corr = match(pair.source, pair.target, basis=basis, cache=False)
+        corr = match(pair.source, pair.target, protocol, basis=basis, cache=False)
         err = geodesic_error(pair.target, corr.p2p, pair.gt)
         s = summary(err)
-        corr.save(out_dir / f"map_{basis}.npz")
-        curves[basis], errs[basis], maps[basis], fmaps[basis] = accuracy_curve(err), err, corr.p2p, (corr.C_init, corr.C)
-        rows.append(dict(basis=basis, seconds=time.perf_counter() - t, **{k: float(v) for k, v in s.items()},
-                         timings={k: float(v) for k, v in corr.timings.items()}))
+        corr.save(out_dir / _demo_file(basis, protocol))
+        curves[label], errs[label], maps[label], fmaps[label] = accuracy_curve(err), err, corr.p2p, (corr.C_init, corr.C)
+        rows.append(dict(basis=basis, protocol=protocol, label=label, seconds=time.perf_counter() - t,
+                         **{k: float(v) for k, v in s.items()}, timings={k: float(v) for k, v in corr.timings.items()}))
         bar.update()
     bar.set_postfix_str("figures and HTML report")
-    files = [out_dir / "results.json", *(out_dir / f"map_{b}.npz" for b in DEMO_LABELS)]
+    files = [out_dir / "results.json", *(out_dir / _demo_file(b, p) for b, p in runs)]
     files += _demo_report(out_dir, pair, rows, errs, maps, fmaps, curves)
     bar.update(); bar.close()
     res = dict(pair=repr(pair), n_vertices=pair.source.n_vertices, rows=rows, out=str(out_dir),
@@ -364,13 +370,13 @@ def cmd_demo(args) -> dict:
     (out_dir / "results.json").write_text(json.dumps(res, indent=1))
     if not args.json:
         print(f"fmhamil demo: {pair!r}")
-        print(f"{'basis':<12}{'mean err':>10}{'@0.05':>8}{'@0.1':>8}{'@0.25':>8}{'time s':>8}")
+        print(f"{'map':<30}{'mean err':>10}{'@0.05':>8}{'@0.1':>8}{'@0.25':>8}{'time s':>8}")
         for r in rows:
-            print(f"{r['basis']:<12}{r['mean']:>10.4f}{100 * r['at_0.05']:>7.1f}%{100 * r['at_0.1']:>7.1f}%"
+            print(f"{r['label']:<30}{r['mean']:>10.4f}{100 * r['at_0.05']:>7.1f}%{100 * r['at_0.1']:>7.1f}%"
                   f"{100 * r['at_0.25']:>7.1f}%{r['seconds']:>8.1f}")
         print(f"errors: geodesic distance / sqrt(target area); {res['seconds']:.0f} s in all")
-        print(f"wrote {out_dir}/: results.json, map_lbo.npz, map_hamiltonian.npz (key 'p2p': source -> target), "
-              + ", ".join(Path(f).name for f in files[3:]))
+        print(f"wrote {out_dir}/: results.json, " + ", ".join(_demo_file(b, p) for b, p in runs) + " (key 'p2p': source -> target), "
+              + ", ".join(Path(f).name for f in files[len(runs) + 1:]))
     return res
 
 # %% ../nbs/09_cli.ipynb #e170a8e2
@@ -406,7 +412,7 @@ def add_match_options(parser, exclude=()) -> None:
     for f in dataclasses.fields(MatchOptions):
         if f.name in exclude: continue
         md = f.metadata
-        presets = ", ".join(f"{name} {_show(getattr(o, f.name)) if getattr(o, f.name) is not None or f.name != 'mu' else 'kind default'}"
+        presets = ", ".join(f"{name} {_show(getattr(o, f.name)) if getattr(o, f.name) is not None or md['kind'] != 'number' else 'kind default'}"
                             for name, o in PRESETS.items())
         kw = dict(default=None, dest=f.name, help=f"{md['help']} (preset: {presets})")
         if option_choices(f) is not None: kw["choices"] = option_choices(f)
@@ -454,11 +460,13 @@ def build_parser() -> argparse.ArgumentParser:
     i.add_argument("--seed", type=int, default=0)
     _strict(i)
     i.set_defaults(func=cmd_info)
-    b = sub.add_parser("basis", help="compute a Laplace-Beltrami or Hamiltonian basis and save it (.npz)")
+    b = sub.add_parser("basis", help="compute a basis of the registry (LBO, Hamiltonian, hybrid, CMM) and save it (.npz)")
     b.add_argument("mesh"); b.add_argument("-o", "--out", required=True)
     b.add_argument("--basis", choices=tuple(BASES), default="lbo", help="a kind of the basis registry (default lbo)")
     b.add_argument("-k", type=_positive_int, default=100, help="number of functions (default 100)")
     b.add_argument("--mu", type=float, default=None, help="weight of the potential (default: the kind's, Hamiltonian 5000, CMM 1000)")
+    b.add_argument("--beta", type=float, default=None, help="height of the potential relative to the spectrum, mu = beta·4πk (instead of --mu)")
+    b.add_argument("--share", type=float, default=None, help="hybrid basis: fraction of its functions that are Hamiltonian (default 0.2)")
     b.add_argument("--potential", choices=POTENTIALS, default=None, help="potential of the Hamiltonian basis (default gaussian)")
     b.add_argument("--smooth", type=float, default=0.0, help="heat-smoothing time of the Hamiltonian's potential (default 0)")
     b.add_argument("--normalize", choices=NORMALIZATIONS, default=None, help="normalisation of the potential (default minmax)")

@@ -21,7 +21,8 @@ from .descriptor import DESCRIPTOR_KINDS
 from .descriptor import descriptors as compute_descriptors
 from .errors import FmhamilError, NonFiniteError, OptionError, ShapeError
 from .fmap import SOLVERS, FMapProblem, check_solver, solve_fmap
-from .mesh import PreparedMesh, TriMesh, prepare_mesh, takes_mesh, vertex_normals
+from .curvature import heat_smooth
+from .mesh import PreparedMesh, TriMesh, normalize_unit_area, prepare_mesh, takes_mesh, vertex_normals
 from .parallel import both
 from .pointmap import fmap_to_p2p, icp_refine, p2p_to_fmap, zoomout
 from .registry import BASES, basis_kind, compute_basis
@@ -29,8 +30,9 @@ from .starts import distinct_maps, grow_starts, score_subset, start_score
 from .validate import as_count, as_p2p, as_vertex_array
 
 # %% auto #0
-__all__ = ['REFINEMENTS', 'ORIENTATIONS', 'STARTS', 'PRESETS', 'signed_volume', 'outward_sign', 'orientation_score',
-           'score_faces', 'Correspondence', 'option_choices', 'MatchOptions', 'resolve_options', 'match']
+__all__ = ['REFINEMENTS', 'ADAPTIVE', 'ORIENTATIONS', 'STARTS', 'PRESETS', 'CHOICES', 'signed_volume', 'outward_sign',
+           'orientation_score', 'score_faces', 'Correspondence', 'option_choices', 'MatchOptions', 'resolve_options',
+           'match', 'adaptive_potentials', 'pair_score', 'match_best']
 
 # %% ../nbs/05b_pipeline.ipynb #cea75698
 @takes_mesh
@@ -146,6 +148,7 @@ class Correspondence:
 
 # %% ../nbs/05b_pipeline.ipynb #6c24a59a
 REFINEMENTS = ("zoomout", "icp", "none")
+ADAPTIVE = "adaptive"      # the potential value that asks for a potential computed from the maps themselves
 ORIENTATIONS = ("auto", "term", "none")
 STARTS = ("multi", "fit")
 
@@ -168,7 +171,11 @@ class MatchOptions:
     basis: str = _opt("lbo", "the basis the map lives in (fmhamil.registry.BASES)", choices=lambda: tuple(BASES))
     k: int = _opt(50, "functions of the fitted map", kind="count")
     mu: float|None = _opt(None, "weight of the Hamiltonian potential, or CMM's sparsity weight (None: the basis kind's default)", kind="number")
-    potential: str = _opt("gaussian", "potential of the Hamiltonian basis", choices=POTENTIALS)
+    beta: float|None = _opt(None, "height of the potential relative to the spectrum, mu = beta·4πk with k the basis size (instead of mu)", kind="number")
+    share: float|None = _opt(None, "hybrid basis: fraction of its functions that are Hamiltonian (None: the kind's default)", kind="number")
+    potential: str = _opt("gaussian", "potential of the Hamiltonian basis: a curvature, or 'adaptive' (from the maps both ways, see adaptive_potentials)",
+                          choices=POTENTIALS + (ADAPTIVE,))
+    adapt_rounds: int = _opt(1, "potential='adaptive': rounds of maps both ways -> cycle-error potentials -> bases before the final map", kind="count")
     normalize: str = _opt("minmax", "normalisation of the potential", choices=NORMALIZATIONS)
     descriptors: str = _opt("hks+wks", "descriptors, from the LBO eigenpairs", choices=DESCRIPTOR_KINDS)
     n_descr: int = _opt(100, "descriptor times (HKS) / energies (WKS) per kind", kind="count")
@@ -192,14 +199,23 @@ class MatchOptions:
             ch = option_choices(f)
             if ch is not None and getattr(self, f.name) not in ch:
                 raise OptionError(f"unknown {f.name} {getattr(self, f.name)!r}; use one of {ch}.")
-        for name in ("k", "k_final", "k_start", "n_descr", "step", "maxiter"): put(name, _count(getattr(self, name), name))
+        for name in ("k", "k_final", "k_start", "n_descr", "step", "maxiter", "adapt_rounds"): put(name, _count(getattr(self, name), name))
+        if self.potential == ADAPTIVE and "potential" not in basis_kind(self.basis).parameters:
+            raise OptionError(f"potential='adaptive' shapes the potential of a basis; basis {self.basis!r} has none: use "
+                              f"{tuple(b for b in BASES if 'potential' in BASES[b].parameters)}.")
         put("n_keep", None if self.n_keep in (None, "all") else _count(self.n_keep, "n_keep", True))
         put("samples", "all" if self.samples in (None, "all") else _count(self.samples, "samples", True))
-        if self.mu is not None:
-            try: mu = float(self.mu)
-            except (TypeError, ValueError): mu = float("nan")
-            if not np.isfinite(mu): raise OptionError(f"mu must be a finite number, got {self.mu!r}.")
-            put("mu", mu)
+        for name in ("mu", "beta", "share"):
+            v = getattr(self, name)
+            if v is None: continue
+            try: x = float(v)
+            except (TypeError, ValueError): x = float("nan")
+            if not np.isfinite(x): raise OptionError(f"{name} must be a finite number, got {v!r}.")
+            put(name, x)
+        if self.mu is not None and self.beta is not None:
+            raise OptionError(f"give mu or beta, not both (beta is mu relative to the spectrum, mu = beta·4πk); got mu={self.mu}, beta={self.beta}.")
+        if self.share is not None and not 0 < self.share < 1:
+            raise OptionError(f"share must be between 0 and 1 (the hybrid's fraction of Hamiltonian functions), got {self.share}.")
         if self.orientation == "none": put("w_orient", 0.0)
         for name, v in zip(("alpha", "w_dcomm", "w_orient"), check_solver(self.solver, self.alpha, self.w_dcomm, self.w_orient)):
             put(name, float(v))
@@ -227,7 +243,8 @@ class MatchOptions:
     @property
     def basis_settings(self) -> dict:
         "The parameters of the basis kind, resolved (its own defaults where left None)."
-        return basis_kind(self.basis).settings(mu=self.mu, potential=self.potential, normalize=self.normalize)
+        return basis_kind(self.basis).settings(mu=self.mu, beta=self.beta, share=self.share, potential=self.potential,
+                                               normalize=self.normalize)
 
     def to_dict(self) -> dict: return dataclasses.asdict(self)
 
@@ -320,6 +337,8 @@ def match(source:TriMesh, target:TriMesh, protocol:str="default", *, options:Mat
 def _match_prepared(source:TriMesh, target:TriMesh, o:MatchOptions, protocol:str, basis_source, basis_target, descriptors,
                     cache, progress) -> Correspondence:
     "The pipeline on prepared meshes: the body of `match`."
+    if o.potential == ADAPTIVE and basis_source is None and basis_target is None:
+        return _match_adaptive(source, target, o, protocol, descriptors, cache, progress)
     k_fit, k_need = o.k, o.k_basis
     timings, info = {}, {}
     # 1. bases
@@ -423,3 +442,82 @@ def _match_prepared(source:TriMesh, target:TriMesh, o:MatchOptions, protocol:str
     params = dict(o.to_dict(), **o.basis_settings, protocol=protocol, k_basis=k_need)
     if descriptors is not None: params["descriptors"] = "given"
     return Correspondence(np.asarray(T, np.int64), C, C0, Bs, Bt, params, timings, info)
+
+# %% ../nbs/05b_pipeline.ipynb #ad000002
+_ADAPT_SMOOTH = 1e-3      # heat-smoothing time of the cycle errors on the unit-area shapes ...
+_ADAPT_SCALE = 0.05       # ... and the cycle error (unit-area length) at which the potential reaches its top, 1
+
+@takes_mesh
+def adaptive_potentials(source:TriMesh, target:TriMesh, p2p_st, p2p_ts, smooth:float=_ADAPT_SMOOTH,
+                        scale:float=_ADAPT_SCALE) -> tuple[np.ndarray, np.ndarray]:
+    "(v_s, v_t) in [0, 1]: the cycle errors ‖x − T_ts(T_st(x))‖ of the maps source → target and target → source on each unit-area shape, heat-smoothed for time `smooth`, divided by `scale` and clipped at 1: where the two maps disagree."
+    T = as_p2p(p2p_st, source.n_vertices, target.n_vertices, "p2p_st")
+    U = as_p2p(p2p_ts, target.n_vertices, source.n_vertices, "p2p_ts")
+    us, _, _ = normalize_unit_area(source)
+    ut, _, _ = normalize_unit_area(target)
+    ds = np.linalg.norm(us.vertices - us.vertices[U[T]], axis=1)
+    dt = np.linalg.norm(ut.vertices - ut.vertices[T[U]], axis=1)
+    if smooth: ds, dt = heat_smooth(us, ds, smooth), heat_smooth(ut, dt, smooth)
+    return np.clip(ds / scale, 0, 1), np.clip(dt / scale, 0, 1)
+
+def _match_adaptive(source:TriMesh, target:TriMesh, o:MatchOptions, protocol:str, descriptors, cache, progress) -> Correspondence:
+    "potential='adaptive': maps both ways (LBO first), their cycle errors as the potentials, bases of o.basis with them; o.adapt_rounds times, then the final map."
+    t0 = time.perf_counter()
+    k = o.k_basis
+    peak = solve_memory(max(source.n_vertices, target.n_vertices), k)
+    Ls, Lt = both(lambda m: lbo_basis(m, k, cache=cache), source, target, memory=peak)
+    F = _descriptor_pair(o, descriptors, Ls, Lt, source, target)           # once, for every round
+    run = lambda a, b, opts, Ba, Bb, Fab: _match_prepared(a, b, opts, protocol, Ba, Bb, Fab, cache, progress)
+    opts, Bs, Bt, rounds = o.replace(basis="lbo", potential=POTENTIALS[0]), Ls, Lt, []
+    # the potential's scale is absolute (a consistent pair gets almost none), so it is not normalised again
+    settings = dict({n: v for n, v in o.basis_settings.items() if n != "potential"}, normalize="none")
+    for r in range(o.adapt_rounds):
+        fwd, bwd = run(source, target, opts, Bs, Bt, F), run(target, source, opts, Bt, Bs, F[::-1])
+        Vs, Vt = adaptive_potentials(source, target, fwd.p2p, bwd.p2p)
+        rounds.append(dict(basis=Bs.kind, cycle_error_source=float(Vs.mean()), cycle_error_target=float(Vt.mean())))
+        Bs, Bt = both(lambda mv: compute_basis(mv[0], o.basis, k, cache=cache, potential=mv[1], **settings),
+                      (source, Vs), (target, Vt), memory=peak)
+        opts = o
+    t_adapt = time.perf_counter() - t0
+    corr = run(source, target, o, Bs, Bt, F)
+    corr.timings = dict(adapt=t_adapt, **corr.timings)
+    corr.params.update(potential=ADAPTIVE, descriptors=o.descriptors if descriptors is None else "given")
+    corr.info["adaptive"] = rounds
+    return corr
+
+# %% ../nbs/05b_pipeline.ipynb #ch000002
+CHOICES = ({"basis": "lbo"}, {"basis": "hamiltonian"})     # match_best's default candidates (the Hamiltonian study's best pair)
+
+@takes_mesh
+def pair_score(source:TriMesh, target:TriMesh, p2p, k:int=150, cache=None, bases=None) -> float:
+    "Ground-truth-free score of a point map source → target, comparable across bases: `start_score` in the LBO bases of k functions (or the given `bases` pair); larger is better."
+    Ls, Lt = bases if bases is not None else both(lambda m: lbo_basis(m, k, cache=cache), source, target)
+    k = min(k, Ls.k, Lt.k)
+    Ls, Lt = Ls.truncate(k), Lt.truncate(k)
+    T = as_p2p(p2p, source.n_vertices, target.n_vertices, "p2p")
+    return start_score(p2p_to_fmap(T, Ls, Lt), Ls, Lt, T)
+
+@takes_mesh
+def match_best(source:TriMesh, target:TriMesh, candidates=CHOICES, protocol:str="default", *, cache=None, strict:bool=False,
+               **overrides) -> Correspondence:
+    "Match with each candidate (a dict of MatchOptions overrides on top of `overrides`) and keep the map of the best `pair_score`; `info['choice']` gives every candidate's failure, then every score."
+    cands = list(candidates)
+    if not cands or not all(isinstance(c, dict) for c in cands):
+        raise OptionError("candidates must be a non-empty list of dicts of match options, e.g. [{'basis': 'lbo'}, {'basis': 'hamiltonian'}].")
+    opts = [resolve_options(protocol, **{**overrides, **c}) for c in cands]       # bad options are refused before any work
+    done, report, first_error = [], [], None
+    for c, o in zip(cands, opts):
+        try: done.append((match(source, target, options=o, cache=cache, strict=strict), o.k_basis, c))
+        except FmhamilError as e:
+            first_error = first_error or e
+            report.append(dict(candidate=c, failed=f"{type(e).__name__}: {e}"))
+    if not done: raise first_error
+    k = min(kb for _, kb, _ in done)                          # one LBO basis scores every map
+    P, Q = done[0][0].source, done[0][0].target
+    L = both(lambda m: lbo_basis(m, k, cache=cache), P.mesh, Q.mesh)
+    results = [(pair_score(P.mesh, Q.mesh, Q.from_given(r.p2p[P.kept]), bases=L), r, c) for r, _, c in done]
+    report += [dict(candidate=c, score=sc) for sc, _, c in results]
+    best = max(range(len(results)), key=lambda i: results[i][0])
+    _, r, c = results[best]
+    r.info["choice"], r.params["choice"] = report, c
+    return r

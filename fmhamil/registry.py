@@ -8,20 +8,22 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Callable
 
-from .basis import Basis, hamiltonian_basis, lbo_basis
+from .basis import Basis, beta_to_mu, hamiltonian_basis, hybrid_basis, lbo_basis
 from .cmm import MU_DEFAULT as CMM_MU, cmm_basis
 from .errors import OptionError
 from .mesh import TriMesh, takes_mesh
 
 HAMILTONIAN_MU = 5000.0     # the paper's weight (on the min-max normalised potential)
+HYBRID_BETA = 10.0          # the hybrid's potential height relative to λ_k (chosen on the tuning lists: the Hamiltonian study)
+HYBRID_SHARE = 0.2          # the hybrid's fraction of Hamiltonian functions
 
 # %% auto #0
-__all__ = ['HAMILTONIAN_MU', 'BASES', 'BasisKind', 'register_basis', 'basis_kind', 'compute_basis']
+__all__ = ['HAMILTONIAN_MU', 'HYBRID_BETA', 'HYBRID_SHARE', 'BASES', 'BasisKind', 'register_basis', 'basis_kind', 'compute_basis']
 
 # %% ../nbs/03e_registry.ipynb #e3a90005
 @dataclass(frozen=True)
 class BasisKind:
-    "One kind of basis: its `name`, `label`, `compute(mesh, k, mu=, potential=, normalize=, cache=)`, the `parameters` it reads, their `defaults`, a plot `style`."
+    "One kind of basis: its `name`, `label`, `compute(mesh, k, mu=, beta=, share=, potential=, normalize=, cache=)`, the `parameters` it reads, their `defaults`, a plot `style`."
     name: str
     label: str
     compute: Callable
@@ -31,8 +33,13 @@ class BasisKind:
     description: str = ""
 
     def settings(self, **given) -> dict:
-        "The values of this kind's parameters: `given` where not None, else the kind's defaults."
-        return {p: (given.get(p) if given.get(p) is not None else self.defaults.get(p)) for p in self.parameters}
+        "The values of this kind's parameters: `given` where not None, else the kind's defaults; mu and beta spell one height, so the one given replaces the default of the other."
+        if given.get("mu") is not None and given.get("beta") is not None and "beta" in self.parameters:
+            raise OptionError(f"give mu or beta, not both: beta is mu relative to the spectrum (mu = beta·4πk); got mu={given['mu']!r}, beta={given['beta']!r}.")
+        out = {p: (given.get(p) if given.get(p) is not None else self.defaults.get(p)) for p in self.parameters}
+        for a, b in (("mu", "beta"), ("beta", "mu")):
+            if given.get(a) is not None and b in out: out[b] = None
+        return out
 
 BASES: dict = {}
 
@@ -50,18 +57,28 @@ def basis_kind(name:str) -> BasisKind:
 
 @takes_mesh
 def compute_basis(mesh:TriMesh, kind:str, k:int, mu:float|None=None, potential:str|None=None, normalize:str|None=None,
-                  cache=None) -> Basis:
+                  cache=None, *, beta:float|None=None, share:float|None=None) -> Basis:
     "A basis of `k` functions of a registered `kind` on `mesh`; parameters left None take the kind's defaults."
     b = basis_kind(kind)
-    return b.compute(mesh, k, cache=cache, **b.settings(mu=mu, potential=potential, normalize=normalize))
+    return b.compute(mesh, k, cache=cache, **b.settings(mu=mu, beta=beta, share=share, potential=potential, normalize=normalize))
+
+def _height(mu, beta, k) -> float:
+    "μ from whichever of mu / beta is set (beta: relative to Weyl's λ_k of the k functions)."
+    return beta_to_mu(beta, k) if beta is not None else mu
 
 register_basis(BasisKind("lbo", "LBO", lambda mesh, k, cache=None, **_: lbo_basis(mesh, k, cache=cache),
                          style=dict(color="tab:green", marker="D"), description="Laplace–Beltrami eigenfunctions, W Φ = A Φ Λ"))
 register_basis(BasisKind("hamiltonian", "Hamiltonian",
-                         lambda mesh, k, mu, potential, normalize, cache=None: hamiltonian_basis(mesh, k, mu, potential=potential,
-                                                                                                 normalize=normalize, cache=cache),
-                         ("mu", "potential", "normalize"), dict(mu=HAMILTONIAN_MU, potential="gaussian", normalize="minmax"),
-                         dict(color="tab:blue", marker="o"), "eigenfunctions of W + μ A diag(v), v the normalised potential"))
+                         lambda mesh, k, mu, beta, potential, normalize, cache=None, **_: hamiltonian_basis(
+                             mesh, k, _height(mu, beta, k), potential=potential, normalize=normalize, cache=cache),
+                         ("mu", "beta", "potential", "normalize"), dict(mu=HAMILTONIAN_MU, potential="gaussian", normalize="minmax"),
+                         dict(color="tab:blue", marker="o"), "eigenfunctions of W + μ A diag(v), v the normalised potential (μ = β·4πk)"))
+register_basis(BasisKind("hybrid", "Hybrid",
+                         lambda mesh, k, mu, beta, share, potential, normalize, cache=None, **_: hybrid_basis(
+                             mesh, k, _height(mu, beta, k), share, potential=potential, normalize=normalize, cache=cache),
+                         ("mu", "beta", "share", "potential", "normalize"),
+                         dict(beta=HYBRID_BETA, share=HYBRID_SHARE, potential="gaussian", normalize="minmax"),
+                         dict(color="tab:purple", marker="^"), "LBO eigenfunctions, then Hamiltonian ones with the LBO span projected out"))
 register_basis(BasisKind("cmm", "CMM", lambda mesh, k, mu, cache=None, **_: cmm_basis(mesh, k, mu=mu),
                          ("mu",), dict(mu=CMM_MU), dict(color="tab:red", marker="s"),
                          "compressed manifold modes (Neumann et al. 2014), sparsity weight μ"))

@@ -11,7 +11,7 @@ import time
 import numpy as np
 import ipywidgets as W
 
-from .basis import POTENTIALS, Basis, ReducedHamiltonian, hamiltonian_basis, lbo_basis
+from .basis import POTENTIALS, Basis, ReducedHamiltonian, beta_to_mu, hamiltonian_basis, lbo_basis, mu_to_beta
 from .errors import OptionError, ShapeError
 from .validate import as_vertex_array
 from .evaluation import accuracy_curve, geodesic_error
@@ -28,11 +28,13 @@ def _symmetric_limits(f) -> tuple[float, float]:
     return (-m, m) if m > 0 else (-1.0, 1.0)
 
 class BasisExplorer:
-    "LBO vs Hamiltonian eigenfunctions of `mesh` side by side, with index, μ (instant reduced preview, exact on demand) and potential controls."
+    "LBO vs Hamiltonian eigenfunctions of `mesh` side by side, with index, β (μ = β·4πk; instant reduced preview, exact on demand) and potential controls; `mu=` sets β from a μ."
     @takes_mesh
-    def __init__(self, mesh:TriMesh, k:int=50, m:int=200, mu:float=5000.0, potential:str="gaussian", index:int=1,
-                 mu_range=(0.0, 5.0), auto_exact:bool=False, settle:float=0.8, cache=None, width:int=280, height:int=280):
+    def __init__(self, mesh:TriMesh, k:int=50, m:int=200, beta:float=1.0, potential:str="gaussian", index:int=1,
+                 beta_range=(-3.0, 1.5), auto_exact:bool=False, settle:float=0.8, cache=None, width:int=280, height:int=280,
+                 mu:float|None=None):
         if not 1 <= k <= m: raise OptionError(f"need 1 <= k <= m, got k={k}, m={m}.")
+        if mu is not None: beta = mu_to_beta(mu, k)
         self.mesh, self.k, self.m, self.cache, self.settle = mesh, int(k), int(m), cache, float(settle)
         self.lbo = lbo_basis(mesh, m, cache=cache)
         self._reduced: dict[str, ReducedHamiltonian] = {}
@@ -42,19 +44,24 @@ class BasisExplorer:
         self.row = ViewRow([mesh] * 3, titles=["potential v", "LBO φ_i", "Hamiltonian ψ_i"], cmap=["magma", "RdBu_r", "RdBu_r"],
                            width=width, height=height)
         self.index = W.IntSlider(value=index, min=0, max=self.k - 1, description="index i", continuous_update=True)
-        self.mu = W.FloatLogSlider(value=mu, base=10, min=mu_range[0], max=mu_range[1], step=0.05, description="μ",
-                                   continuous_update=True, readout_format=".3g")
+        self.beta = W.FloatLogSlider(value=beta, base=10, min=beta_range[0], max=beta_range[1], step=0.05, description="β",
+                                     continuous_update=True, readout_format=".3g")
         self.potential = W.Dropdown(options=list(POTENTIALS), value=potential, description="potential")
-        self.exact_button = W.Button(description="exact", tooltip="compute the exact Hamiltonian basis for this μ", icon="check")
-        self.auto_exact = W.Checkbox(value=auto_exact, description="exact when μ rests", indent=False)
+        self.exact_button = W.Button(description="exact", tooltip="compute the exact Hamiltonian basis for this β", icon="check")
+        self.auto_exact = W.Checkbox(value=auto_exact, description="exact when β rests", indent=False)
         self.status = W.HTML()
         self.index.observe(lambda ch: self.show(), "value")
-        self.mu.observe(lambda ch: self.preview(), "value")
+        self.beta.observe(lambda ch: self.preview(), "value")
         self.potential.observe(lambda ch: self.preview(), "value")
         self.exact_button.on_click(lambda b: self.compute_exact())
-        self.widget = W.VBox([W.HBox([self.index, self.mu]), W.HBox([self.potential, self.exact_button, self.auto_exact]),
+        self.widget = W.VBox([W.HBox([self.index, self.beta]), W.HBox([self.potential, self.exact_button, self.auto_exact]),
                               self.status, self.row.widget])
         self.preview()
+
+    @property
+    def mu(self) -> float:
+        "The μ of the β shown: β·4πk."
+        return beta_to_mu(self.beta.value, self.k)
 
     def reduced(self, potential:str|None=None) -> ReducedHamiltonian:
         "The `ReducedHamiltonian` of a potential (built once, on this explorer's m LBO functions)."
@@ -63,13 +70,13 @@ class BasisExplorer:
         return self._reduced[p]
 
     def preview(self):
-        "Show the reduced (approximate) Hamiltonian basis for the current μ and potential; schedule the exact one if `auto_exact`."
+        "Show the reduced (approximate) Hamiltonian basis for the current β and potential; schedule the exact one if `auto_exact`."
         t0 = time.perf_counter()
         R = self.reduced()
-        self.basis, self.exact = R.basis(self.mu.value, self.k), False
+        self.basis, self.exact = R.basis(self.mu, self.k), False
         self.row[0].set_values(R.v, label="v")
         self.show()
-        self.status.value = (f"preview: reduced Hamiltonian (m = {self.m}), μ = {self.mu.value:.4g}, "
+        self.status.value = (f"preview: reduced Hamiltonian (m = {self.m}), β = {self.beta.value:.3g}, μ = {self.mu:.4g}, "
                              f"{1e3 * (time.perf_counter() - t0):.0f} ms")
         if self.auto_exact.value: self._schedule()
 
@@ -80,13 +87,13 @@ class BasisExplorer:
         self._timer.start()
 
     def compute_exact(self):
-        "Replace the preview by the exact `hamiltonian_basis` for the current μ and potential."
+        "Replace the preview by the exact `hamiltonian_basis` for the current β and potential."
         t0 = time.perf_counter()
-        self.status.value = f"computing the exact basis for μ = {self.mu.value:.4g} ..."
-        self.basis = hamiltonian_basis(self.mesh, self.k, self.mu.value, self.potential.value, cache=self.cache)
+        self.status.value = f"computing the exact basis for β = {self.beta.value:.3g} (μ = {self.mu:.4g}) ..."
+        self.basis = hamiltonian_basis(self.mesh, self.k, self.mu, self.potential.value, cache=self.cache)
         self.exact = True
         self.show()
-        self.status.value = f"exact: hamiltonian_basis, μ = {self.mu.value:.4g}, {time.perf_counter() - t0:.2f} s"
+        self.status.value = f"exact: hamiltonian_basis, β = {self.beta.value:.3g}, μ = {self.mu:.4g}, {time.perf_counter() - t0:.2f} s"
 
     def show(self):
         "Draw φ_i and ψ_i for the current index."

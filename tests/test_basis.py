@@ -274,3 +274,55 @@ def test_cholmod_split_solves_equal_one_thread_and_cholespy():
     finally:
         fc._cm_state.update(state)
     with pytest.raises(ConvergenceError, match="not positive definite"): fc.spd_solver(sp.diags([1.0, -1.0, 2.0]))
+
+
+# ---- the Hamiltonian study (issue 18): beta on the spectrum's scale, hybrid bases
+
+def test_beta_is_mu_on_the_spectrum_scale(creature):
+    from fmhamil.basis import beta_to_mu, mu_to_beta, weyl_eigenvalue
+    from fmhamil.registry import compute_basis
+    assert weyl_eigenvalue(100) == pytest.approx(4 * np.pi * 100)
+    assert mu_to_beta(beta_to_mu(0.37, 150), 150) == pytest.approx(0.37)
+    # Weyl's estimate is the right scale on a real shape: λ_k / 4πk near 1 at k = 60
+    L = lbo_basis(creature, 61, cache=False)
+    assert 0.6 < L.values[60] / weyl_eigenvalue(60) < 1.4
+    B = compute_basis(creature, "hamiltonian", 20, beta=0.5, cache=False)
+    assert B.mu == pytest.approx(0.5 * 4 * np.pi * 20)
+    assert np.allclose(B.values, hamiltonian_basis(creature, 20, B.mu, cache=False).values)
+    with pytest.raises(OptionError, match="not both"): compute_basis(creature, "hamiltonian", 20, mu=1.0, beta=1.0, cache=False)
+    with pytest.raises(OptionError, match="finite"): beta_to_mu(float("nan"), 10)
+
+
+@pytest.mark.parametrize("beta,share", [(1.0, 0.2), (4.0, 0.33)])
+def test_hybrid_orthonormal_contains_lbo_and_diagonalises_w(creature, beta, share):
+    from fmhamil.basis import beta_to_mu, hybrid_basis
+    k = 60
+    H = hybrid_basis(creature, k, beta_to_mu(beta, k), share=share, cache=False)
+    L = lbo_basis(creature, k, cache=False)
+    kl = H.info["n_lbo"]
+    assert H.k == k and kl == k - round(share * k) and H.kind == "hybrid"
+    assert H.orthonormality_error() < 1e-8                                  # A-orthonormal
+    assert principal_angles(H, L, kl).max() < 1e-5                          # contains the LBO span it claims
+    unit, _, _ = normalize_unit_area(creature)
+    W, a = stiffness(unit), mass(unit)
+    D = H.vectors.T @ (W @ H.vectors)
+    assert np.abs(D - np.diag(H.values)).max() < 1e-6 * H.values.max()     # W diagonal with the stored energies
+    assert np.all(np.diff(H.values) > -1e-6 * H.values.max())
+    # the added functions are new: not in the span of the LBO functions of the same count
+    assert principal_angles(H, L, k).max() > 0.1
+    # and they come from the Hamiltonian span
+    Hm = hamiltonian_basis(creature, k, beta_to_mu(beta, k), cache=False)
+    G = Hm.vectors.T @ (a[:, None] * H.vectors[:, kl:])
+    assert np.linalg.norm(G, axis=0).min() > 0.3
+
+
+def test_hybrid_invariant_to_vertex_order_and_refuses_bad_share(creature):
+    from fmhamil.basis import hybrid_basis
+    perm = np.random.default_rng(4).permutation(creature.n_vertices)
+    H = hybrid_basis(creature, 30, 500.0, cache=False)
+    H2 = hybrid_basis(permute_vertices(creature, perm), 30, 500.0, cache=False)
+    assert np.allclose(H2.values, H.values, rtol=1e-6)
+    cos = np.abs(np.sum(H.mass[perm, None] * H.vectors[perm] * H2.vectors, 0))
+    assert cos.min() > 0.999                                                 # the same functions, renumbered
+    for bad in (0.0, 1.0, -0.5):
+        with pytest.raises(OptionError, match="share"): hybrid_basis(creature, 30, 500.0, share=bad, cache=False)

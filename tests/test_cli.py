@@ -96,14 +96,16 @@ def test_demo_end_to_end(tmp_path):
     r = run("--json", "demo", "--out", str(tmp_path), "--n-vertices", "1500")
     assert r.returncode == 0, r.stderr
     res = json.loads(r.stdout)
-    rows = {row["basis"]: row for row in res["rows"]}
-    assert set(rows) == {"lbo", "hamiltonian"}
-    for row in rows.values():
-        assert row["at_0.1"] > 0.9 and 0 <= row["mean"] < 0.05
+    rows = {(row["basis"], row["protocol"]): row for row in res["rows"]}
+    assert set(rows) == {(b, p) for b in ("lbo", "hamiltonian") for p in ("default", "paper")}
+    for (b, p), row in rows.items():
+        assert 0 <= row["mean"] < (0.05 if p == "default" else 0.25) and row["label"].startswith(("LBO", "Hamiltonian"))
+        if p == "default": assert row["at_0.1"] > 0.9
     saved = json.loads((tmp_path / "results.json").read_text())
     assert saved["rows"][0]["mean"] == res["rows"][0]["mean"]
-    z = np.load(tmp_path / "map_hamiltonian.npz")
-    assert z["p2p"].shape == (res["n_vertices"],) and z["p2p"].dtype.kind == "i"
+    for name in ("map_hamiltonian.npz", "map_lbo_paper.npz"):
+        z = np.load(tmp_path / name)
+        assert z["p2p"].shape == (res["n_vertices"],) and z["p2p"].dtype.kind == "i"
     for name in ("accuracy_curves.png", "error_heatmaps.png", "texture_transfer.png", "functional_maps.png"):
         png = (tmp_path / name).read_bytes()
         assert png[:8] == b"\x89PNG\r\n\x1a\n" and len(png) > 1000, name

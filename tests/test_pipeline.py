@@ -197,3 +197,67 @@ def test_zoomout_starts_from_the_leading_block(pair, fit_result):
     assert np.array_equal(T, default_result.p2p) and np.allclose(C, default_result.C)
     whole = [match(pair.source, pair.target, start="fit", k_start=v, basis_source=Bs, basis_target=Bt).p2p for v in (p.k, 999)]
     assert np.array_equal(*whole)
+
+
+# ---- the Hamiltonian study (issue 18): beta / share options, hybrid maps, the adaptive potential
+
+def test_beta_and_share_options():
+    o = MatchOptions(basis="hybrid", beta=2.0, share=0.25)
+    assert o.basis_settings["beta"] == 2.0 and o.basis_settings["share"] == 0.25 and o.basis_settings["mu"] is None
+    assert MatchOptions(basis="hamiltonian", mu=300.0).basis_settings == dict(mu=300.0, beta=None, potential="gaussian", normalize="minmax")
+    with pytest.raises(OptionError, match="not both"): MatchOptions(basis="hamiltonian", mu=1.0, beta=1.0)
+    with pytest.raises(OptionError, match="share"): MatchOptions(basis="hybrid", share=1.5)
+    with pytest.raises(OptionError, match="finite"): MatchOptions(beta=float("inf"))
+    with pytest.raises(OptionError, match="has none"): MatchOptions(basis="lbo", potential="adaptive")
+
+
+def test_hybrid_match_is_accurate(pair):
+    r = match(pair.source, pair.target, basis="hybrid", cache=False)
+    assert r.basis_source.kind == "hybrid" and r.params["share"] == pytest.approx(0.2)
+    assert _error(pair.target, r.p2p, pair.gt).mean() < SYNTHETIC_MEAN_BOUND
+
+
+def test_adaptive_potential_deterministic_and_follows_the_vertices(pair):
+    "potential='adaptive': two runs give the same map and potentials; the potentials of a renumbered target are the renumbered ones."
+    a = match(pair.source, pair.target, basis="hamiltonian", beta=0.5, potential="adaptive", cache=False)
+    b = match(pair.source, pair.target, basis="hamiltonian", beta=0.5, potential="adaptive", cache=False)
+    assert np.array_equal(a.p2p, b.p2p) and np.array_equal(a.basis_target.potential, b.basis_target.potential)
+    assert a.info["adaptive"][0]["basis"] == "lbo" and a.params["potential"] == "adaptive" and "adapt" in a.timings
+    assert _error(pair.target, a.p2p, pair.gt).mean() < SYNTHETIC_MEAN_BOUND
+    perm = np.random.default_rng(11).permutation(pair.target.n_vertices)
+    T2 = permute_vertices(pair.target, perm)                     # new vertex j is old vertex perm[j]
+    c = match(pair.source, T2, basis="hamiltonian", beta=0.5, potential="adaptive", cache=False)
+    # the prepared target is T2 itself (a clean mesh); its potential is the old one renumbered, up to sampling noise
+    v1, v2 = a.basis_target.potential[perm], c.basis_target.potential
+    assert np.abs(v1 - v2).mean() < 0.02 and v1.max() <= 1 and v1.min() >= 0
+    # given the maps, the potentials follow a renumbering exactly
+    back = match(pair.target, pair.source, cache=False).p2p
+    Vs, Vt = fm.adaptive_potentials(pair.source, pair.target, a.p2p, back)
+    Vs2, Vt2 = fm.adaptive_potentials(pair.source, T2, inverse_permutation(perm)[a.p2p], back[perm])
+    assert np.allclose(Vs2, Vs, atol=1e-10) and np.allclose(Vt2, Vt[perm], atol=1e-10)
+    assert _error(T2, c.p2p, inverse_permutation(perm)[pair.gt]).mean() < SYNTHETIC_MEAN_BOUND
+
+
+def test_match_best_never_picks_a_failed_candidate(pair):
+    "A candidate that raises is reported and skipped; a candidate whose basis is noise (a map that failed) scores below the real one."
+    import fmhamil
+    from fmhamil.basis import Basis
+
+    def noise_basis(mesh, k, cache=None, **_):
+        L = lbo_basis(mesh, k, cache=False)
+        X = np.random.default_rng(0).standard_normal((mesh.n_vertices, k))
+        X = X @ np.linalg.inv(np.linalg.cholesky(X.T @ (L.mass[:, None] * X))).T    # A-orthonormal, meaningless functions
+        return Basis(X, L.values, L.mass, "noise", mesh_key=mesh.key)
+    fmhamil.register_basis(fmhamil.BasisKind("noise", "Noise", noise_basis))
+    try:
+        r = fm.match_best(pair.source, pair.target, [{"basis": "noise"}, {"k_final": 10 ** 5}, {"basis": "lbo"}], cache=False)
+        assert r.params["choice"] == {"basis": "lbo"}
+        rep = r.info["choice"]
+        assert [c["candidate"] for c in rep if "failed" in c] == [{"k_final": 10 ** 5}]
+        scores = {c["candidate"]["basis"]: c["score"] for c in rep if "score" in c}
+        assert scores["lbo"] > scores["noise"] + 0.1
+        assert _error(pair.target, r.p2p, pair.gt).mean() < SYNTHETIC_MEAN_BOUND
+        with pytest.raises(ShapeError): fm.match_best(pair.source, pair.target, [{"k_final": 10 ** 5}], cache=False)
+        with pytest.raises(OptionError, match="candidates"): fm.match_best(pair.source, pair.target, [], cache=False)
+    finally:
+        fmhamil.BASES.pop("noise")
