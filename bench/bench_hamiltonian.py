@@ -1,0 +1,82 @@
+"""The Hamiltonian study's table (issue 18): bases side by side on the lists of bench_starts.py, and the per-pair choice.
+
+    python bench/bench_starts.py faust_r --split tuning --pairs 30 --name lbo
+    python bench/bench_starts.py faust_r --split tuning --pairs 30 --name ham_paper basis=hamiltonian mu=5000
+    python bench/bench_starts.py faust_r --split tuning --pairs 30 --name hyb basis=hybrid beta=3 share=0.33
+    python bench/bench_hamiltonian.py --lists faust_r_tuning --runs lbo,ham_paper,hyb --choice lbo+ham_paper
+
+Reads OUT/NAME_LIST.jsonl of each run (rows: pair, mean error / sqrt(area) x100, % within 0.1, seconds, pair_score)
+and prints one markdown row per run and list: mean x100, median, % within 0.1, worst pair, pairs above 6, seconds per
+pair (match with the bases given), and on how many pairs it is more / less accurate than the first run by more than
+0.5 (and by any margin: the majority rule of the issue). A --choice A+B row takes, pair by pair, the map of the larger pair_score (what `fmhamil.match_best` does) and
+says how often that was the more accurate of the two where they differ by more than 0.5; the oracle row takes the
+more accurate one (it needs the ground truth: a bound, not a method).
+"""
+import argparse, json
+from pathlib import Path
+
+import numpy as np
+
+DIFF = 0.5          # pairs whose errors x100 differ by less than this count as ties
+
+
+def load(out, name, lst):
+    p = Path(out) / f"{name}_{lst}.jsonl"
+    if not p.exists(): return None
+    rows = [json.loads(l) for l in p.open()]
+    for r in rows: r.setdefault("pair_score", r.get("lscore"))      # the scratch runner's name for it
+    return {r["pair"]: r for r in rows}
+
+
+def row(lst, label, rows, ref=None):
+    m = np.array([r["mean"] for r in rows]); acc = np.array([r["acc"] for r in rows])
+    w = int(np.argmax(m))
+    vs = ""
+    if ref is not None:
+        d = m - np.array([r["mean"] for r in ref])
+        vs = f"{(d < -DIFF).sum()} / {(d > DIFF).sum()} ({(d < 0).sum()} / {(d > 0).sum()})"
+    return (f"| {lst} ({len(rows)} pairs) | {label} | {m.mean():.2f} | {np.median(m):.2f} | {acc.mean():.1f} % | "
+            f"{m[w]:.2f} ({rows[w]['pair']}) | {(m > 6).sum()} | {np.mean([r['sec'] for r in rows]):.1f} | {vs} |")
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--out", default="bench_starts_out")
+    ap.add_argument("--lists", required=True, help="comma-separated COLLECTION_SPLIT, e.g. faust_r_tuning,tosca_r_tuning")
+    ap.add_argument("--runs", required=True, help="comma-separated run names (the first is the reference)")
+    ap.add_argument("--choice", action="append", default=[], help="A+B: the per-pair choice between two runs by pair_score")
+    a = ap.parse_args()
+    runs = a.runs.split(",")
+    print("| list | variant | mean x100 | median | within 0.1 | worst pair | > 6 | s / pair | better / worse than " + runs[0]
+          + " by > 0.5 (by any margin) |")
+    print("|---|---|---|---|---|---|---|---|---|")
+    for lst in a.lists.split(","):
+        res = {n: load(a.out, n, lst) for n in runs}
+        for c in a.choice:
+            for n in c.split("+"): res.setdefault(n, load(a.out, n, lst))
+        have = [n for n, r in res.items() if r is not None]
+        pairs = sorted(set.intersection(*(set(res[n]) for n in have)))
+        if not pairs: continue
+        ref = [res[runs[0]][p] for p in pairs] if res.get(runs[0]) else None
+        for n in runs:
+            if res[n] is not None: print(row(lst, n, [res[n][p] for p in pairs], ref if n != runs[0] else None))
+        for c in a.choice:
+            A, B = c.split("+")
+            if res.get(A) is None or res.get(B) is None: continue
+            if any(res[n][p]["pair_score"] is None for n in (A, B) for p in pairs): continue      # a run without scores
+            chosen, right, differ = [], 0, 0
+            for p in pairs:
+                ra, rb = res[A][p], res[B][p]
+                pick = ra if ra["pair_score"] >= rb["pair_score"] else rb
+                chosen.append(dict(pick, sec=ra["sec"] + rb["sec"]))
+                if abs(ra["mean"] - rb["mean"]) > DIFF:
+                    differ += 1
+                    right += pick["mean"] == min(ra["mean"], rb["mean"])
+            print(row(lst, f"choice {A} / {B} by pair_score (right on {right} of {differ} that differ)", chosen, ref))
+            oracle = [min(res[A][p], res[B][p], key=lambda r: r["mean"]) for p in pairs]
+            print(row(lst, f"oracle {A} / {B} (ground truth: a bound)", [dict(r, sec=res[A][p]["sec"] + res[B][p]["sec"])
+                                                                         for r, p in zip(oracle, pairs)], ref))
+
+
+if __name__ == "__main__":
+    main()
