@@ -21,9 +21,9 @@ from .operators import mass, require_positive_mass, stiffness
 from .validate import as_vertex_array
 
 # %% auto #0
-__all__ = ['POTENTIALS', 'NORMALIZATIONS', 'Basis', 'as_basis', 'unit_operators', 'lbo_basis', 'hamiltonian_potential',
-           'participation', 'hamiltonian_basis', 'weyl_eigenvalue', 'beta_to_mu', 'mu_to_beta', 'hybrid_basis',
-           'ReducedHamiltonian', 'principal_angles']
+__all__ = ['POTENTIALS', 'NORMALIZATIONS', 'HYBRID_SHARE', 'Basis', 'as_basis', 'unit_operators', 'lbo_basis',
+           'hamiltonian_potential', 'participation', 'hamiltonian_basis', 'weyl_eigenvalue', 'beta_to_mu', 'mu_to_beta',
+           'hybrid_basis', 'ReducedHamiltonian', 'principal_angles']
 
 # %% ../nbs/03c_basis.ipynb #d12655da
 @dataclass(eq=False)
@@ -228,9 +228,10 @@ def mu_to_beta(mu:float, k:int) -> float:
 
 # %% ../nbs/03c_basis.ipynb #c3b10005
 _HYBRID_RANK_TOL = 1e-8     # smallest kept Gram eigenvalue of R (relative) accepted: below it R is round-off
+HYBRID_SHARE = 0.2          # the hybrid's fraction of Hamiltonian functions (chosen on the tuning lists: the Hamiltonian study)
 
 @takes_mesh
-def hybrid_basis(mesh:TriMesh, k:int, mu:float, share:float=0.2, potential="gaussian", smooth:float=0.0,
+def hybrid_basis(mesh:TriMesh, k:int, mu:float, share:float=HYBRID_SHARE, potential="gaussian", smooth:float=0.0,
                  normalize:str="minmax", cache=None) -> Basis:
     "k functions: the first k − round(share·k) LBO eigenfunctions, then the round(share·k) dominant directions of the first k Hamiltonian eigenfunctions (of W + mu·A·diag(v)) outside their span, A-orthonormal and Ritz-rotated on W."
     share = float(share)

@@ -151,7 +151,8 @@ def cmd_basis(args) -> dict:
                max_residual=B.info.get("max_residual"), first_values=B.values[:5].tolist())
     if not args.json:
         if P.changed: print(f"prepared {P.summary()}")
-        print(f"{B!r}: {el:.2f} s, residual {out['max_residual']}, first eigenvalues "
+        res = "" if out["max_residual"] is None else f", residual {out['max_residual']}"      # a hybrid has no eigen-residual of its own
+        print(f"{B!r}: {el:.2f} s{res}, first eigenvalues "
               + " ".join(f"{x:.4g}" for x in B.values[:5]) + f" -> {args.out}")
     return out
 

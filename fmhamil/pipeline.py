@@ -489,8 +489,9 @@ def _match_adaptive(source:TriMesh, target:TriMesh, o:MatchOptions, protocol:str
 CHOICES = ({"basis": "lbo"}, {"basis": "hamiltonian"})     # match_best's default candidates (the Hamiltonian study's best pair)
 
 @takes_mesh
-def pair_score(source:TriMesh, target:TriMesh, p2p, k:int=150, cache=None, bases=None) -> float:
-    "Ground-truth-free score of a point map source → target, comparable across bases: `start_score` in the LBO bases of k functions (or the given `bases` pair); larger is better."
+def pair_score(source:TriMesh, target:TriMesh, p2p, k:int|None=None, cache=None, bases=None) -> float:
+    "Ground-truth-free score of a point map source → target, comparable across bases: `start_score` in the LBO bases of k functions (default: the default preset's basis size; or the given `bases` pair); larger is better."
+    k = PRESETS["default"].k_basis if k is None else as_count(k, "k")
     Ls, Lt = bases if bases is not None else both(lambda m: lbo_basis(m, k, cache=cache), source, target)
     k = min(k, Ls.k, Lt.k)
     Ls, Lt = Ls.truncate(k), Lt.truncate(k)

@@ -8,17 +8,16 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Callable
 
-from .basis import Basis, beta_to_mu, hamiltonian_basis, hybrid_basis, lbo_basis
+from .basis import HYBRID_SHARE, Basis, beta_to_mu, hamiltonian_basis, hybrid_basis, lbo_basis
 from .cmm import MU_DEFAULT as CMM_MU, cmm_basis
 from .errors import OptionError
 from .mesh import TriMesh, takes_mesh
 
 HAMILTONIAN_MU = 5000.0     # the paper's weight (on the min-max normalised potential)
 HYBRID_BETA = 10.0          # the hybrid's potential height relative to λ_k (chosen on the tuning lists: the Hamiltonian study)
-HYBRID_SHARE = 0.2          # the hybrid's fraction of Hamiltonian functions
 
 # %% auto #0
-__all__ = ['HAMILTONIAN_MU', 'HYBRID_BETA', 'HYBRID_SHARE', 'BASES', 'BasisKind', 'register_basis', 'basis_kind', 'compute_basis']
+__all__ = ['HAMILTONIAN_MU', 'HYBRID_BETA', 'BASES', 'BasisKind', 'register_basis', 'basis_kind', 'compute_basis']
 
 # %% ../nbs/03e_registry.ipynb #e3a90005
 @dataclass(frozen=True)
