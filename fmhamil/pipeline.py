@@ -515,7 +515,8 @@ def match_best(source:TriMesh, target:TriMesh, candidates=CHOICES, protocol:str=
     if not done: raise first_error
     k = min(kb for _, kb, _ in done)                          # one LBO basis scores every map
     P, Q = done[0][0].source, done[0][0].target
-    L = both(lambda m: lbo_basis(m, k, cache=cache), P.mesh, Q.mesh)
+    lbo = [(r.basis_source, r.basis_target) for r, _, _ in done if r.basis_source.kind == "lbo" and r.basis_source.k == k]   # an LBO candidate's bases serve
+    L = lbo[0] if lbo else both(lambda m: lbo_basis(m, k, cache=cache), P.mesh, Q.mesh)
     results = [(pair_score(P.mesh, Q.mesh, Q.from_given(r.p2p[P.kept]), bases=L), r, c) for r, _, c in done]
     report += [dict(candidate=c, score=sc) for sc, _, c in results]
     best = max(range(len(results)), key=lambda i: results[i][0])
