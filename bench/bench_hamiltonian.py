@@ -11,8 +11,14 @@ pair (match with the bases given), and on how many pairs it is more / less accur
 0.5 (and by any margin: the majority rule of the issue). A --choice A+B row takes, pair by pair, the map of the larger pair_score (what `fmhamil.match_best` does) and
 says how often that was the more accurate of the two where they differ by more than 0.5; the oracle row takes the
 more accurate one (it needs the ground truth: a bound, not a method).
+
+--rescore recomputes every row's pair_score with the installed fmhamil from the saved maps (bench_starts.py --save-maps:
+MAPS/NAME_COLLECTION_PAIR.npy, default OUT/maps), for rows recorded before the score changed; the scores are kept in
+OUT/NAME_LIST.scores.json.
+
+    python bench/bench_hamiltonian.py --lists faust_r_report --runs lbo,ham_paper --choice lbo+ham_paper --rescore
 """
-import argparse, json
+import argparse, json, warnings
 from pathlib import Path
 
 import numpy as np
@@ -26,6 +32,29 @@ def load(out, name, lst):
     rows = [json.loads(l) for l in p.open()]
     for r in rows: r.setdefault("pair_score", r.get("lscore"))      # the scratch runner's name for it
     return {r["pair"]: r for r in rows}
+
+
+def rescore(out, maps, cache, name, lst, rows):
+    "pair_score of each row's saved map (installed fmhamil), cached in OUT/NAME_LIST.scores.json; None where no map was saved."
+    from fmhamil.basis import lbo_basis
+    from fmhamil.mesh import find_data_dir, load_mesh, prepare_mesh
+    from fmhamil.pipeline import pair_score
+    coll = lst.rsplit("_", 1)[0]
+    store = Path(out) / f"{name}_{lst}.scores.json"
+    have = json.loads(store.read_text()) if store.exists() else {}
+    data = find_data_dir(required=True)
+    for p, r in rows.items():
+        if p not in have:
+            f = Path(maps) / f"{name}_{coll}_{p}.npy"
+            if not f.exists(): have[p] = None; continue
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                Ps, Pt = (prepare_mesh(load_mesh(data / coll / f"{x}.off")) for x in p.split("->"))
+                L = tuple(lbo_basis(P.mesh, 200, cache=cache).truncate(150) for P in (Ps, Pt))
+                have[p] = pair_score(Ps.mesh, Pt.mesh, np.load(f), bases=L)
+            store.write_text(json.dumps(have))
+        r["pair_score"] = have[p]
+    return rows
 
 
 def row(lst, label, rows, ref=None):
@@ -45,6 +74,9 @@ def main():
     ap.add_argument("--lists", required=True, help="comma-separated COLLECTION_SPLIT, e.g. faust_r_tuning,tosca_r_tuning")
     ap.add_argument("--runs", required=True, help="comma-separated run names (the first is the reference)")
     ap.add_argument("--choice", action="append", default=[], help="A+B: the per-pair choice between two runs by pair_score")
+    ap.add_argument("--rescore", action="store_true", help="recompute pair_score from the saved maps (see above)")
+    ap.add_argument("--maps", help="folder of the saved maps (default OUT/maps)")
+    ap.add_argument("--cache", default="bench_starts_out/bases", help="basis cache (as bench_starts.py's)")
     a = ap.parse_args()
     runs = a.runs.split(",")
     print("| list | variant | mean x100 | median | within 0.1 | worst pair | > 6 | s / pair | better / worse than " + runs[0]
@@ -55,6 +87,8 @@ def main():
         for c in a.choice:
             for n in c.split("+"): res.setdefault(n, load(a.out, n, lst))
         have = [n for n, r in res.items() if r is not None]
+        if a.rescore:
+            for n in have: res[n] = rescore(a.out, a.maps or Path(a.out) / "maps", a.cache, n, lst, res[n])
         pairs = sorted(set.intersection(*(set(res[n]) for n in have)))
         if not pairs: continue
         ref = [res[runs[0]][p] for p in pairs] if res.get(runs[0]) else None

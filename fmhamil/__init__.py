@@ -11,9 +11,9 @@ __all__ = ['ConvergenceError', 'DataNotFoundError', 'FmhamilError', 'MeshError',
            'PairSpec', 'benchmark_pairs', 'collection_pairs', 'Basis', 'ReducedHamiltonian', 'beta_to_mu',
            'hamiltonian_basis', 'hamiltonian_potential', 'hybrid_basis', 'lbo_basis', 'cmm_basis', 'BASES', 'BasisKind',
            'compute_basis', 'register_basis', 'descriptors', 'hks', 'wks', 'FMapProblem', 'FunctionalMap', 'solve_fmap',
-           'fmap_to_p2p', 'icp_refine', 'knn', 'p2p_to_fmap', 'zoomout', 'PRESETS', 'Correspondence', 'MatchOptions',
-           'match', 'match_best', 'orientation_score', 'pair_score', 'accuracy_curve', 'geodesic_distances',
-           'geodesic_error', 'pair_geodesics', 'summary']
+           'fmap_to_p2p', 'icp_refine', 'knn', 'p2p_to_fmap', 'zoomout', 'geodesic_distortion', 'PRESETS',
+           'Correspondence', 'MatchOptions', 'match', 'match_best', 'orientation_score', 'pair_score', 'accuracy_curve',
+           'geodesic_distances', 'geodesic_error', 'pair_geodesics', 'summary']
 
 # %% ../nbs/index.ipynb #1d0e0009
 from .errors import (ConvergenceError, DataNotFoundError, FmhamilError, MeshError, MeshFileError, OptionError,
@@ -30,6 +30,7 @@ from .registry import BASES, BasisKind, compute_basis, register_basis
 from .descriptor import descriptors, hks, wks
 from .fmap import FMapProblem, FunctionalMap, solve_fmap
 from .pointmap import fmap_to_p2p, icp_refine, knn, p2p_to_fmap, zoomout
+from .starts import geodesic_distortion
 from .pipeline import PRESETS, Correspondence, MatchOptions, match, match_best, orientation_score, pair_score
 from .evaluation import accuracy_curve, geodesic_distances, geodesic_error, pair_geodesics, summary
 
@@ -40,7 +41,7 @@ _all_ = ["ConvergenceError", "DataNotFoundError", "FmhamilError", "MeshError", "
          "PairSpec", "benchmark_pairs", "collection_pairs",
          "Basis", "ReducedHamiltonian", "beta_to_mu", "hamiltonian_basis", "hamiltonian_potential", "hybrid_basis", "lbo_basis", "cmm_basis",
          "BASES", "BasisKind", "compute_basis", "register_basis", "descriptors", "hks", "wks",
-         "FMapProblem", "FunctionalMap", "solve_fmap", "fmap_to_p2p", "icp_refine", "knn", "p2p_to_fmap", "zoomout",
+         "FMapProblem", "FunctionalMap", "solve_fmap", "fmap_to_p2p", "icp_refine", "knn", "p2p_to_fmap", "zoomout", "geodesic_distortion",
          "PRESETS", "Correspondence", "MatchOptions", "match", "match_best", "orientation_score", "pair_score",
          "accuracy_curve", "geodesic_distances", "geodesic_error", "pair_geodesics", "summary"]
 

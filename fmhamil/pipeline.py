@@ -26,7 +26,7 @@ from .mesh import PreparedMesh, TriMesh, normalize_unit_area, prepare_mesh, take
 from .parallel import both
 from .pointmap import fmap_to_p2p, icp_refine, p2p_to_fmap, zoomout
 from .registry import BASES, basis_kind, compute_basis
-from .starts import distinct_maps, grow_starts, score_subset, start_score
+from .starts import distinct_maps, grow_starts, map_score, score_subset, start_score
 from .validate import as_count, as_p2p, as_vertex_array
 
 # %% auto #0
@@ -490,13 +490,13 @@ CHOICES = ({"basis": "lbo"}, {"basis": "hamiltonian"})     # match_best's defaul
 
 @takes_mesh
 def pair_score(source:TriMesh, target:TriMesh, p2p, k:int|None=None, cache=None, bases=None) -> float:
-    "Ground-truth-free score of a point map source → target, comparable across bases: `start_score` in the LBO bases of k functions (default: the default preset's basis size; or the given `bases` pair); larger is better."
+    "Ground-truth-free score of a point map source → target, comparable across bases: `map_score` (coverage − spectral residual in the LBO bases of k functions — default: the default preset's basis size, or the given `bases` pair — minus the weighted geodesic distortion); larger is better."
     k = PRESETS["default"].k_basis if k is None else as_count(k, "k")
     Ls, Lt = bases if bases is not None else both(lambda m: lbo_basis(m, k, cache=cache), source, target)
     k = min(k, Ls.k, Lt.k)
     Ls, Lt = Ls.truncate(k), Lt.truncate(k)
     T = as_p2p(p2p, source.n_vertices, target.n_vertices, "p2p")
-    return start_score(p2p_to_fmap(T, Ls, Lt), Ls, Lt, T)
+    return map_score(p2p_to_fmap(T, Ls, Lt), Ls, Lt, T, source, target)
 
 @takes_mesh
 def match_best(source:TriMesh, target:TriMesh, candidates=CHOICES, protocol:str="default", *, cache=None, strict:bool=False,

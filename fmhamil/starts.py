@@ -10,17 +10,20 @@ import warnings
 
 import numpy as np
 import scipy.linalg as sla
+import scipy.sparse as sp
+from scipy.sparse import csgraph
 
 from .basis import Basis
 from .errors import OptionError, ShapeError
 from .fmap import FMapProblem, fmap_energy, fmap_hessian, fmap_rhs, solve_lbfgs
-from .mesh import TriMesh, takes_mesh
+from .mesh import TriMesh, edge_lengths, edges, takes_mesh, total_area
 from .pointmap import fmap_to_p2p, knn, zoomout
-from .validate import as_count, as_vertex_indices
+from .validate import as_count, as_p2p, as_vertex_indices
 
 # %% auto #0
-__all__ = ['sign_starts', 'descriptor_starts', 'regularized_zoomout', 'coverage', 'spectral_residual', 'start_score',
-           'distinct_maps', 'score_subset', 'grow_starts', 'multistart']
+__all__ = ['DISTORTION_SAMPLES', 'DISTORTION_WEIGHT', 'sign_starts', 'descriptor_starts', 'regularized_zoomout', 'coverage',
+           'spectral_residual', 'start_score', 'farthest_samples', 'geodesic_distortion', 'map_score', 'distinct_maps',
+           'score_subset', 'grow_starts', 'multistart']
 
 # %% ../nbs/05aa_starts.ipynb #st000006
 _MAX_SIGN_FUNCTIONS = 16      # 2**15 patterns: beyond this the exhaustive search is not cheap any more
@@ -109,6 +112,65 @@ def spectral_residual(C, Bs:Basis, Bt:Basis, p2p, vertices=None) -> float:
 def start_score(C, Bs:Basis, Bt:Basis, p2p, vertices=None) -> float:
     "Coverage of the target minus the spectral residual: larger is better (with `vertices`: p2p holds their images only)."
     return coverage(p2p, Bt.mass) - spectral_residual(C, Bs, Bt, p2p, vertices)
+
+# %% ../nbs/05aa_starts.ipynb #st000022
+DISTORTION_SAMPLES = 150     # farthest-point samples of the source whose pairwise distances are compared
+DISTORTION_WEIGHT = 2.0      # map_score = start_score - DISTORTION_WEIGHT * geodesic distortion
+
+@takes_mesh
+def farthest_samples(mesh:TriMesh, m:int, among=None) -> np.ndarray:
+    "m vertex indices (of `among`, default all) spread by farthest-point sampling in space from the vertex farthest from the area-free centroid: the same points whatever the vertex order (up to exact ties)."
+    v = np.arange(mesh.n_vertices) if among is None else as_vertex_indices(among, mesh.n_vertices, "among")
+    m = as_count(m, "m", 1, v.size, " (at most the number of vertices)")
+    X = mesh.vertices[v]
+    i = [int(np.argmax(((X - X.mean(0)) ** 2).sum(1)))]
+    d = ((X - X[i[0]]) ** 2).sum(1)
+    for _ in range(m - 1):                                   # m steps, each vectorised over the vertices
+        j = int(np.argmax(d)); i.append(j)
+        d = np.minimum(d, ((X - X[j]) ** 2).sum(1))
+    return v[np.array(i)]
+
+_DISTANCES: dict = {}        # the last few graphs and sample distances: the candidates of one pair share the source's
+
+def _remember(key, make):
+    "make(), kept for the last eight keys (one pair's candidates reuse the graphs and the source's distances)."
+    if key not in _DISTANCES:
+        if len(_DISTANCES) >= 8: _DISTANCES.pop(next(iter(_DISTANCES)))
+        _DISTANCES[key] = make()
+    return _DISTANCES[key]
+
+def _edge_graph(mesh:TriMesh) -> sp.csr_matrix:
+    "The symmetric graph of the mesh's edges weighted by their lengths on the unit-area shape."
+    def make():
+        E = edges(mesh); w = edge_lengths(mesh, E) / np.sqrt(total_area(mesh)); n = mesh.n_vertices
+        return sp.coo_matrix((np.r_[w, w], (np.r_[E[:, 0], E[:, 1]], np.r_[E[:, 1], E[:, 0]])), shape=(n, n)).tocsr()
+    return _remember(("graph", mesh.key), make)
+
+def _sample_distances(mesh:TriMesh, s:np.ndarray) -> np.ndarray:
+    "Unit-area edge-path distances among the vertices `s`; unreachable pairs at the largest finite one."
+    D = csgraph.dijkstra(_edge_graph(mesh), directed=False, indices=s)[:, s]
+    fin = np.isfinite(D)
+    D[~fin] = D[fin].max() if fin.any() else 0.0
+    return D
+
+@takes_mesh
+def geodesic_distortion(source:TriMesh, target:TriMesh, p2p, samples:int=DISTORTION_SAMPLES, vertices=None) -> float:
+    "Mean |d_S(x_i, x_j) − d_T(T x_i, T x_j)| over `samples` farthest-point samples x of the source (among `vertices`, whose images p2p then holds), unit-area edge-path distances: 0 for an isometry, large where the map tears or swaps parts."
+    v = None if vertices is None else as_vertex_indices(vertices, source.n_vertices, "vertices")
+    n = source.n_vertices if v is None else v.size
+    T = as_p2p(p2p, n, target.n_vertices, "p2p")
+    m = min(as_count(samples, "samples"), n)
+    vk = None if v is None else hash(v.tobytes())
+    s, Ds = _remember(("source", source.key, m, vk), lambda: (lambda s: (s, _sample_distances(source, s)))(farthest_samples(source, m, among=v)))
+    if v is None: img = T[s]
+    else:
+        at = np.empty(source.n_vertices, np.int64); at[v] = np.arange(v.size); img = T[at[s]]   # p2p is in the order of `vertices`
+    return float(np.abs(Ds - _sample_distances(target, img)).mean())
+
+@takes_mesh
+def map_score(C, Bs:Basis, Bt:Basis, p2p, source:TriMesh, target:TriMesh, vertices=None) -> float:
+    "`start_score` − DISTORTION_WEIGHT · `geodesic_distortion`: larger is better (with `vertices`: p2p holds their images only)."
+    return start_score(C, Bs, Bt, p2p, vertices) - DISTORTION_WEIGHT * geodesic_distortion(source, target, p2p, vertices=vertices)
 
 # %% ../nbs/05aa_starts.ipynb #st000014
 def _basins(Cs, tol:float) -> list[int]:

@@ -261,3 +261,16 @@ def test_match_best_never_picks_a_failed_candidate(pair):
         with pytest.raises(OptionError, match="candidates"): fm.match_best(pair.source, pair.target, [], cache=False)
     finally:
         fmhamil.BASES.pop("noise")
+
+
+def test_pair_score_weighs_the_geodesic_distortion(pair):
+    "pair_score is coverage − residual in the LBO bases minus DISTORTION_WEIGHT × the distortion: a map that tears a part loses to the exact one by at least that term's difference."
+    from fmhamil.pointmap import knn, p2p_to_fmap
+    from fmhamil.starts import DISTORTION_WEIGHT, geodesic_distortion, start_score
+    L = tuple(lbo_basis(m, 60, cache=False) for m in (pair.source, pair.target))
+    V = pair.target.vertices
+    folded = np.where(V[:, 1] > 0, np.arange(len(V)), knn(V * [1, -1, 1], V))[pair.gt]     # the left side onto the right
+    ps = lambda T: fm.pair_score(pair.source, pair.target, T, bases=L)
+    d_gt, d_fold = (geodesic_distortion(pair.source, pair.target, T) for T in (pair.gt, folded))
+    assert ps(pair.gt) == pytest.approx(start_score(p2p_to_fmap(pair.gt, *L), *L, pair.gt) - DISTORTION_WEIGHT * d_gt)
+    assert d_fold > 2 * d_gt and ps(pair.gt) > ps(folded)

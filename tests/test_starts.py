@@ -8,8 +8,10 @@ from fmhamil.data import synthetic_pair
 from fmhamil.descriptor import descriptors
 from fmhamil.errors import OptionError, ShapeError
 from fmhamil.fmap import FMapProblem, fmap_energy
-from fmhamil.pointmap import fmap_to_p2p
-from fmhamil.starts import (coverage, distinct_maps, grow_starts, multistart, regularized_zoomout, score_subset, sign_starts, spectral_residual,
+from fmhamil.pointmap import fmap_to_p2p, knn, p2p_to_fmap
+from fmhamil.mesh import TriMesh, icosphere
+from fmhamil.starts import (DISTORTION_WEIGHT, coverage, distinct_maps, farthest_samples, geodesic_distortion, grow_starts, map_score, multistart,
+                            regularized_zoomout, score_subset, sign_starts, spectral_residual,
                             start_score)
 
 
@@ -153,3 +155,64 @@ def test_match_default_uses_the_starts_and_any_basis(pair):
     assert h.info["chosen"] in h.info["start_scores"] and fmhamil.geodesic_error(pair.target, h.p2p, pair.gt).mean() < 0.05
     with pytest.raises(OptionError, match="unknown start"):
         fmhamil.match(pair.source, pair.target, start="many")
+
+
+def _folded(pair):
+    "A map that folds the target's left side onto its right (a torn part), and the whole mirror (an intrinsic flip)."
+    V = pair.target.vertices
+    mirror = knn(V * [1, -1, 1], V)
+    return np.where(V[:, 1] > 0, np.arange(len(V)), mirror)[pair.gt], mirror[pair.gt]
+
+
+def test_geodesic_distortion_is_zero_for_an_isometry_and_grows_with_tears(pair):
+    S = pair.source
+    assert geodesic_distortion(S, S, np.arange(S.n_vertices)) == 0.0
+    exact = geodesic_distortion(S, pair.target, pair.gt)
+    folded, mirrored = (geodesic_distortion(S, pair.target, T) for T in _folded(pair))
+    assert exact < 0.015 and folded > 3 * exact and mirrored > exact
+
+
+def test_geodesic_distortion_ignores_scale_motion_and_vertex_order(pair):
+    S, T, gt = pair.source, pair.target, pair.gt
+    ref = geodesic_distortion(S, T, gt)
+    R, _ = np.linalg.qr(np.random.default_rng(1).normal(size=(3, 3)))
+    moved = TriMesh(3.7 * T.vertices @ R.T + [1.0, -2.0, 0.5], T.faces)          # unit-area lengths: scale and motion drop out
+    assert geodesic_distortion(S, moved, gt) == pytest.approx(ref, rel=1e-9)
+    p = np.random.default_rng(2).permutation(T.n_vertices)                        # new target vertex j is old p[j]
+    shuffled = TriMesh(T.vertices[p], np.argsort(p)[T.faces])
+    assert geodesic_distortion(S, shuffled, np.argsort(p)[gt]) == pytest.approx(ref, rel=1e-9)
+    q = np.random.default_rng(3).permutation(S.n_vertices)                        # the samples are points, not indices
+    s2 = TriMesh(S.vertices[q], np.argsort(q)[S.faces])
+    assert geodesic_distortion(s2, T, gt[q]) == pytest.approx(ref, rel=1e-9)
+    assert set(map(tuple, S.vertices[farthest_samples(S, 40)])) == set(map(tuple, s2.vertices[farthest_samples(s2, 40)]))
+
+
+def test_geodesic_distortion_on_a_subset_and_bad_input(pair):
+    S, T, gt = pair.source, pair.target, pair.gt
+    v = np.sort(np.random.default_rng(4).choice(S.n_vertices, 600, replace=False))
+    d = geodesic_distortion(S, T, gt[v], vertices=v)
+    assert np.isclose(d, geodesic_distortion(S, T, gt), rtol=0.3) and set(farthest_samples(S, 30, among=v)) <= set(v)
+    with pytest.raises(ShapeError): geodesic_distortion(S, T, gt[:-1])
+    with pytest.raises(ShapeError): geodesic_distortion(S, T, np.full(S.n_vertices, T.n_vertices))
+    with pytest.raises(OptionError): farthest_samples(S, S.n_vertices + 1)
+    with pytest.raises(OptionError): geodesic_distortion(S, T, gt, samples=0)
+
+
+def test_geodesic_distortion_across_components():
+    a = icosphere(2); b = TriMesh(a.vertices + [3.0, 0, 0], a.faces)
+    two = TriMesh(np.r_[a.vertices, b.vertices], np.r_[a.faces, a.faces + a.n_vertices])
+    n = a.n_vertices
+    assert geodesic_distortion(two, two, np.arange(2 * n)) == 0.0
+    swap = np.r_[np.arange(n, 2 * n), np.arange(n)]                # the two spheres exchanged: still an isometry
+    assert geodesic_distortion(two, two, swap) < 1e-12
+    glued = np.r_[np.arange(n), np.arange(n)]                       # both onto one sphere: unreachable pairs now close
+    assert np.isfinite(geodesic_distortion(two, two, glued)) and geodesic_distortion(two, two, glued) > 0.1
+
+
+def test_map_score_prefers_the_exact_map_to_a_folded_one(pair, bases):
+    Bs, Bt = bases
+    sc = lambda T: map_score(p2p_to_fmap(T, Bs, Bt), Bs, Bt, T, pair.source, pair.target)
+    folded, _ = _folded(pair)
+    assert sc(pair.gt) > sc(folded) + 0.05
+    assert sc(pair.gt) == pytest.approx(start_score(p2p_to_fmap(pair.gt, Bs, Bt), Bs, Bt, pair.gt)
+                                        - DISTORTION_WEIGHT * geodesic_distortion(pair.source, pair.target, pair.gt))
