@@ -183,19 +183,25 @@ def _prepared_lines(*prepared) -> list[str]:
 def cmd_match(args) -> dict:
     "Correspondence SRC -> TGT saved to OUT.npz (and --txt); with --gt, its error summary."
     from fmhamil.evaluation import geodesic_error, summary
-    from fmhamil.pipeline import match
+    from fmhamil.pipeline import CHOICES, match, match_best
+    over = match_overrides(args)
+    if args.choose:                                   # the candidates set the basis: a basis option beside them would be ignored
+        given = [f"--{n.replace('_', '-')}" for n in ("basis", "mu", "beta", "share") if over.get(n) is not None]
+        if given: raise OptionError(f"--choose matches in each basis of {[c['basis'] for c in CHOICES]} and keeps the better map; drop {', '.join(given)}.")
     S, T = _load_pair_files(args)
     gt = _ground_truth(args, S, T)                    # before the long run: a bad file fails at once
     bar = StageProgress(f"fmhamil match {S.name} -> {T.name}", total=None, quiet=args.quiet)
     t0 = time.perf_counter()
     try:
-        corr = match(S, T, args.protocol, cache=None if args.cache else False, strict=args.strict, progress=bar, **match_overrides(args))
+        if args.choose: corr = match_best(S, T, CHOICES, args.protocol, cache=None if args.cache else False, strict=args.strict, **over)
+        else: corr = match(S, T, args.protocol, cache=None if args.cache else False, strict=args.strict, progress=bar, **over)
     finally: bar.close()
     out = dict(source=args.source, target=args.target, n_source=S.n_vertices, n_target=T.n_vertices, protocol=args.protocol,
                basis=corr.params["basis"], k=corr.params["k"], k_final=corr.params["k_final"], refine=corr.params["refine"],
                mu=corr.params["mu"] if corr.params["basis"] != "lbo" else None, seconds=time.perf_counter() - t0,
                timings={k: float(v) for k, v in corr.timings.items()}, solver_warning=corr.info.get("solver", {}).get("warning"),
                source_mesh=corr.source.info(), target_mesh=corr.target.info())
+    if args.choose: out["choice"] = corr.info["choice"]
     if gt is not None:
         t1 = time.perf_counter()
         out.update(ground_truth=" ".join(args.gt), ground_truth_used=gt.origin, n_rows=gt.n_rows, normalization=NORMALIZATION,
@@ -209,6 +215,9 @@ def cmd_match(args) -> dict:
         print(f"fmhamil match: {S.name} ({S.n_vertices} v) -> {T.name} ({T.n_vertices} v), {out['basis']} basis, "
               f"protocol {args.protocol!r}, refine {out['refine']}: {out['seconds']:.1f} s")
         for line in _prepared_lines(corr.source, corr.target): print(line)
+        if args.choose:
+            print("  chosen by --choose (pair_score, larger is better): " + ", ".join(
+                f"{c['candidate']['basis']} " + (f"{c['score']:.4f}" if "score" in c else f"failed ({c['failed']})") for c in out["choice"]))
         if gt is not None: print(f"  vs {gt.origin} ({gt.n_rows} rows): " + _summary_text(out))
         print(f"wrote {path} (key 'p2p': source -> target, indices of the files' vertices; 'summary': JSON)"
               + (f", {out['txt']} (one target index per line)" if args.txt else ""))
@@ -482,6 +491,8 @@ def build_parser() -> argparse.ArgumentParser:
     _gt_options(m, "adds the error summary at its rows")
     _protocol(m)
     add_match_options(m)
+    m.add_argument("--choose", action="store_true", help="match in the LBO and the Hamiltonian basis and keep the map of the better "
+                   "ground-truth-free score (fmhamil.match_best; twice the time)")
     m.add_argument("--cache", action="store_true", help="use the on-disk basis cache")
     _strict(m)
     m.set_defaults(func=cmd_match)

@@ -269,3 +269,16 @@ def test_read_map_checks(files):
     g = read_map(files["gt_npz"], n_s, n_t, "ground truth", keys=("gt", "p2p"))
     assert np.array_equal(g, files["pair"].gt) and g.dtype == np.int64
     assert np.array_equal(read_map(files["gt_txt"], n_s, n_t), g)
+
+
+def test_match_choose_keeps_the_better_scoring_basis(files, tmp_path):
+    "--choose runs match_best: both bases, every score in the summary, the chosen map the one of the best score; a basis option beside it is refused."
+    rc, out, err = call("match", files["src"], files["tgt"], "--gt", files["gt_txt"], "-o", tmp_path / "b.npz", "--choose", "--json")
+    assert rc == 0, err
+    s = json.loads(out)
+    scores = {c["candidate"]["basis"]: c["score"] for c in s["choice"]}
+    assert set(scores) == {"lbo", "hamiltonian"} and s["basis"] == max(scores, key=scores.get)
+    assert s["at_0.1"] > 0.95                                              # the synthetic pair is matched either way
+    assert json.loads(str(np.load(tmp_path / "b.npz")["summary"]))["choice"] == s["choice"]
+    rc, out, err = call("match", files["src"], files["tgt"], "-o", tmp_path / "x.npz", "--choose", "--basis", "hamiltonian")
+    assert rc != 0 and "--choose" in err and "--basis" in err
