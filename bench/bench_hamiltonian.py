@@ -8,8 +8,8 @@
 Reads OUT/NAME_LIST.jsonl of each run (rows: pair, mean error / sqrt(area) x100, % within 0.1, seconds, pair_score)
 and prints one markdown row per run and list: mean x100, median, % within 0.1, worst pair, pairs above 6, seconds per
 pair (match with the bases given), and on how many pairs it is more / less accurate than the first run by more than
-0.5 (and by any margin: the majority rule of the issue). A --choice A+B row takes, pair by pair, the map of the larger pair_score (what `fmhamil.match_best` does) and
-says how often that was the more accurate of the two where they differ by more than 0.5; the oracle row takes the
+0.5 (and by any margin: the majority rule of the issue). A --choice A+B row (or A+B+C...) takes, pair by pair, the map of the largest pair_score (what `fmhamil.match_best` does) and
+says how often that was the most accurate where they differ by more than 0.5; the oracle row takes the
 more accurate one (it needs the ground truth: a bound, not a method).
 
 --rescore recomputes every row's pair_score with the installed fmhamil from the saved maps (bench_starts.py --save-maps:
@@ -73,7 +73,7 @@ def main():
     ap.add_argument("--out", default="bench_starts_out")
     ap.add_argument("--lists", required=True, help="comma-separated COLLECTION_SPLIT, e.g. faust_r_tuning,tosca_r_tuning")
     ap.add_argument("--runs", required=True, help="comma-separated run names (the first is the reference)")
-    ap.add_argument("--choice", action="append", default=[], help="A+B: the per-pair choice between two runs by pair_score")
+    ap.add_argument("--choice", action="append", default=[], help="A+B[+C...]: the per-pair choice among runs by pair_score")
     ap.add_argument("--rescore", action="store_true", help="recompute pair_score from the saved maps (see above)")
     ap.add_argument("--maps", help="folder of the saved maps (default OUT/maps)")
     ap.add_argument("--cache", default="bench_starts_out/bases", help="basis cache (as bench_starts.py's)")
@@ -95,21 +95,22 @@ def main():
         for n in runs:
             if res[n] is not None: print(row(lst, n, [res[n][p] for p in pairs], ref if n != runs[0] else None))
         for c in a.choice:
-            A, B = c.split("+")
-            if res.get(A) is None or res.get(B) is None: continue
-            if any(res[n][p]["pair_score"] is None for n in (A, B) for p in pairs): continue      # a run without scores
-            chosen, right, differ = [], 0, 0
+            names = c.split("+")
+            if any(res.get(n) is None for n in names): continue
+            if any(res[n][p]["pair_score"] is None for n in names for p in pairs): continue      # a run without scores
+            chosen, oracle, right, differ = [], [], 0, 0
             for p in pairs:
-                ra, rb = res[A][p], res[B][p]
-                pick = ra if ra["pair_score"] >= rb["pair_score"] else rb
-                chosen.append(dict(pick, sec=ra["sec"] + rb["sec"]))
-                if abs(ra["mean"] - rb["mean"]) > DIFF:
+                rs = [res[n][p] for n in names]                   # the first of equal scores wins, as in match_best
+                pick = max(rs, key=lambda r: r["pair_score"])
+                sec = sum(r["sec"] for r in rs)
+                chosen.append(dict(pick, sec=sec)); oracle.append(dict(min(rs, key=lambda r: r["mean"]), sec=sec))
+                ms = [r["mean"] for r in rs]
+                if max(ms) - min(ms) > DIFF:
                     differ += 1
-                    right += pick["mean"] == min(ra["mean"], rb["mean"])
-            print(row(lst, f"choice {A} / {B} by pair_score (right on {right} of {differ} that differ)", chosen, ref))
-            oracle = [min(res[A][p], res[B][p], key=lambda r: r["mean"]) for p in pairs]
-            print(row(lst, f"oracle {A} / {B} (ground truth: a bound)", [dict(r, sec=res[A][p]["sec"] + res[B][p]["sec"])
-                                                                         for r, p in zip(oracle, pairs)], ref))
+                    right += pick["mean"] == min(ms)
+            label = " / ".join(names)
+            print(row(lst, f"choice {label} by pair_score (best on {right} of {differ} that differ)", chosen, ref))
+            print(row(lst, f"oracle {label} (ground truth: a bound)", oracle, ref))
 
 
 if __name__ == "__main__":

@@ -5,7 +5,7 @@
 # %% ../nbs/03b_cache.ipynb #6b2d9f04
 from __future__ import annotations
 
-import hashlib, json, os, warnings
+import hashlib, json, os, threading, warnings
 from pathlib import Path
 
 import numpy as np
@@ -56,7 +56,7 @@ def cache_save(path:Path|None, arrays:dict, meta:dict) -> None:
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
         meta = dict(meta, checksum=digest(*arrays.values()))
-        tmp = path.with_suffix(f".{os.getpid()}.tmp.npz")
+        tmp = path.with_suffix(f".{os.getpid()}.{threading.get_ident()}.tmp.npz")   # per process and thread: two writers never share it
         np.savez(tmp, **arrays, meta=json.dumps(meta))
         os.replace(tmp, path)        # atomic: a reader never sees half an entry
     except OSError as e:

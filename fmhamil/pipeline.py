@@ -506,10 +506,18 @@ def match_best(source:TriMesh, target:TriMesh, candidates=CHOICES, protocol:str=
     if not cands or not all(isinstance(c, dict) for c in cands):
         raise OptionError("candidates must be a non-empty list of dicts of match options, e.g. [{'basis': 'lbo'}, {'basis': 'hamiltonian'}].")
     opts = [resolve_options(protocol, **{**overrides, **c}) for c in cands]       # bad options are refused before any work
+    def run(i):
+        "(the candidate's Correspondence, None) or (None, its error): a failing candidate must not stop its neighbour."
+        try: return match(source, target, options=opts[i], cache=cache, strict=strict), None
+        except FmhamilError as e: return None, e
+    peak = max(solve_memory(max(source.n_vertices, target.n_vertices), o.k_basis) for o in opts)
+    runs = []
+    for i in range(0, len(cands), 2):          # two candidates side by side, one core each (their inner steps then run serially)
+        runs += list(both(run, i, i + 1, memory=peak)) if i + 1 < len(cands) else [run(i)]
     done, report, first_error = [], [], None
-    for c, o in zip(cands, opts):
-        try: done.append((match(source, target, options=o, cache=cache, strict=strict), o.k_basis, c))
-        except FmhamilError as e:
+    for (r, e), c, o in zip(runs, cands, opts):
+        if e is None: done.append((r, o.k_basis, c))
+        else:
             first_error = first_error or e
             report.append(dict(candidate=c, failed=f"{type(e).__name__}: {e}"))
     if not done: raise first_error

@@ -274,3 +274,14 @@ def test_pair_score_weighs_the_geodesic_distortion(pair):
     d_gt, d_fold = (geodesic_distortion(pair.source, pair.target, T) for T in (pair.gt, folded))
     assert ps(pair.gt) == pytest.approx(start_score(p2p_to_fmap(pair.gt, *L), *L, pair.gt) - DISTORTION_WEIGHT * d_gt)
     assert d_fold > 2 * d_gt and ps(pair.gt) > ps(folded)
+
+
+def test_match_best_side_by_side_gives_the_single_calls_maps(pair):
+    "The two candidates run in two threads; each map is the one match() gives alone, and the chosen one is the best scored."
+    r = fm.match_best(pair.source, pair.target, [{"basis": "lbo"}, {"basis": "hamiltonian", "mu": 500.0}], cache=False)
+    alone = {b: match(pair.source, pair.target, basis=b, cache=False, **({"mu": 500.0} if b == "hamiltonian" else {})).p2p
+             for b in ("lbo", "hamiltonian")}
+    scores = {c["candidate"]["basis"]: c["score"] for c in r.info["choice"]}
+    for b, T in alone.items():
+        assert scores[b] == pytest.approx(fm.pair_score(pair.source, pair.target, T, cache=False), abs=1e-9)
+    assert np.array_equal(r.p2p, alone[max(scores, key=scores.get)])
