@@ -492,7 +492,7 @@ def build_parser() -> argparse.ArgumentParser:
     _protocol(m)
     add_match_options(m)
     m.add_argument("--choose", action="store_true", help="match in the LBO and the Hamiltonian basis and keep the map of the better "
-                   "ground-truth-free score (fmhamil.match_best; twice the time)")
+                   "ground-truth-free score (fmhamil.match_best; about 1.5x the time: the two side by side)")
     m.add_argument("--cache", action="store_true", help="use the on-disk basis cache")
     _strict(m)
     m.set_defaults(func=cmd_match)
