@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 
 # %% auto #0
-__all__ = ['cache_dir', 'digest', 'cache_path', 'cache_load', 'cache_save']
+__all__ = ['cache_dir', 'digest', 'cache_path', 'cache_load', 'cache_save', 'remember']
 
 # %% ../nbs/03b_cache.ipynb #8e53eb51
 def cache_dir(cache=None) -> Path|None:
@@ -61,3 +61,12 @@ def cache_save(path:Path|None, arrays:dict, meta:dict) -> None:
         os.replace(tmp, path)        # atomic: a reader never sees half an entry
     except OSError as e:
         warnings.warn(f"could not write the basis cache ({e}); continuing without it.")
+
+# %% ../nbs/03b_cache.ipynb #cb000002
+def remember(store:dict, key, make, size:int):
+    "`store[key]`, built by `make()` on a miss; the oldest entry is dropped beyond `size` entries (an in-memory memo the caller owns)."
+    if key not in store:
+        value = make()
+        if len(store) >= size: store.pop(next(iter(store)))
+        store[key] = value
+    return store[key]

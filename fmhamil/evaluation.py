@@ -13,6 +13,7 @@ from scipy.spatial import cKDTree
 
 from .errors import NonFiniteError, OptionError, ShapeError
 from .data import GroundTruth, as_ground_truth
+from .cache import remember
 from .mesh import TriMesh, connected_components, edge_key, edges, prepare_mesh, takes_mesh, total_area
 from .validate import as_count, as_errors, as_vertex_indices
 
@@ -91,19 +92,11 @@ def strip_graph(mesh:TriMesh, depth:int=4, block:int=4096) -> sp.csr_matrix:
     return sp.csr_matrix((np.r_[w, w], (np.r_[i, j], np.r_[j, i])), shape=(n, n))
 
 # %% ../nbs/06_evaluation.ipynb #cde397a1
-def _cached(store:dict, key, make, size:int):
-    "`store[key]`, built by `make()` on a miss; the oldest entry is dropped beyond `size` entries."
-    if key not in store:
-        value = make()
-        if len(store) >= size: store.pop(next(iter(store)))
-        store[key] = value
-    return store[key]
-
 _GRAPHS: dict = {}
 
 def _graph(mesh:TriMesh, depth:int=4) -> sp.csr_matrix:
     "The strip graph of `mesh`, cached for the last four (mesh, depth) pairs."
-    return _cached(_GRAPHS, (mesh.key, int(depth)), lambda: strip_graph(mesh, depth), 4)
+    return remember(_GRAPHS, (mesh.key, int(depth)), lambda: strip_graph(mesh, depth), 4)
 
 @takes_mesh
 def geodesic_distances(mesh:TriMesh, sources, targets=None, depth:int=4) -> np.ndarray:
@@ -389,15 +382,15 @@ _INDEX: dict = {}
 @takes_mesh
 def geodesic_index(mesh:TriMesh, depth:int=4) -> GeodesicIndex:
     "The `GeodesicIndex` of `mesh` (what every pair query on it reuses), cached for the last two (mesh, depth) pairs."
-    return _cached(_INDEX, (mesh.key, int(depth)), lambda: GeodesicIndex(mesh, depth), 2)
+    return remember(_INDEX, (mesh.key, int(depth)), lambda: GeodesicIndex(mesh, depth), 2)
 
 def use_geodesic_index(index:GeodesicIndex) -> None:
     "Make `geodesic_error` / `pair_geodesics` on `index.mesh` reuse `index` (built elsewhere: another process of a sweep)."
     if not isinstance(index, GeodesicIndex): raise OptionError(f"use_geodesic_index takes a GeodesicIndex, got {type(index).__name__}.")
     key = (index.mesh.key, index.depth)
     for store in (_INDEX, _GRAPHS): store.pop(key, None)
-    _cached(_INDEX, key, lambda: index, 2)
-    _cached(_GRAPHS, key, lambda: index.G, 4)
+    remember(_INDEX, key, lambda: index, 2)
+    remember(_GRAPHS, key, lambda: index.G, 4)
 
 # %% ../nbs/06_evaluation.ipynb #457d810b
 def _hub_pairs(mesh, src, dst, d, depth, min_pairs:int=64, max_hubs:int=256):

@@ -14,6 +14,7 @@ import scipy.sparse as sp
 from scipy.sparse import csgraph
 
 from .basis import Basis
+from .cache import remember
 from .errors import OptionError, ShapeError
 from .fmap import FMapProblem, fmap_energy, fmap_hessian, fmap_rhs, solve_lbfgs
 from .mesh import TriMesh, edge_lengths, edges, takes_mesh, total_area
@@ -132,19 +133,12 @@ def farthest_samples(mesh:TriMesh, m:int, among=None) -> np.ndarray:
 
 _DISTANCES: dict = {}        # the last few graphs and sample distances: the candidates of one pair share the source's
 
-def _remember(key, make):
-    "make(), kept for the last eight keys (one pair's candidates reuse the graphs and the source's distances)."
-    if key not in _DISTANCES:
-        if len(_DISTANCES) >= 8: _DISTANCES.pop(next(iter(_DISTANCES)))
-        _DISTANCES[key] = make()
-    return _DISTANCES[key]
-
 def _edge_graph(mesh:TriMesh) -> sp.csr_matrix:
     "The symmetric graph of the mesh's edges weighted by their lengths on the unit-area shape."
     def make():
         E = edges(mesh); w = edge_lengths(mesh, E) / np.sqrt(total_area(mesh)); n = mesh.n_vertices
         return sp.coo_matrix((np.r_[w, w], (np.r_[E[:, 0], E[:, 1]], np.r_[E[:, 1], E[:, 0]])), shape=(n, n)).tocsr()
-    return _remember(("graph", mesh.key), make)
+    return remember(_DISTANCES, ("graph", mesh.key), make, 8)
 
 def _sample_distances(mesh:TriMesh, s:np.ndarray) -> np.ndarray:
     "Unit-area edge-path distances among the vertices `s`; unreachable pairs at the largest finite one."
@@ -161,7 +155,10 @@ def geodesic_distortion(source:TriMesh, target:TriMesh, p2p, samples:int=DISTORT
     T = as_p2p(p2p, n, target.n_vertices, "p2p")
     m = min(as_count(samples, "samples"), n)
     vk = None if v is None else hash(v.tobytes())
-    s, Ds = _remember(("source", source.key, m, vk), lambda: (lambda s: (s, _sample_distances(source, s)))(farthest_samples(source, m, among=v)))
+    def make():
+        s = farthest_samples(source, m, among=v)
+        return s, _sample_distances(source, s)
+    s, Ds = remember(_DISTANCES, ("source", source.key, m, vk), make, 8)
     if v is None: img = T[s]
     else:
         at = np.empty(source.n_vertices, np.int64); at[v] = np.arange(v.size); img = T[at[s]]   # p2p is in the order of `vertices`
