@@ -24,10 +24,10 @@ from .errors import DataNotFoundError, FmhamilError, OptionError, ShapeError
 from .parallel import serial
 
 # %% auto #0
-__all__ = ['SWEEP_FIXED', 'KEY_COLUMNS', 'METRICS', 'TIME_COLUMNS', 'CURVE_THRESHOLDS', 'COLUMNS', 'FINISHED', 'Setting',
-           'settings_grid', 'row_key', 'read_results', 'ResultsFile', 'Shape', 'Timed', 'load_shape', 'shape_basis',
-           'shape_descriptors', 'shape_geodesics', 'pair_ground_truth', 'run_pair', 'run_pair_naive', 'Ref', 'Plan',
-           'plan_sweep', 'SweepResult', 'aggregate', 'sweep', 'plot_accuracy_vs_mu']
+__all__ = ['SWEEP_FIXED', 'KEY_COLUMNS', 'METRICS', 'TIME_COLUMNS', 'CURVE_THRESHOLDS', 'COLUMNS', 'FINISHED', 'WORKER_UNSET',
+           'Setting', 'settings_grid', 'row_key', 'read_results', 'ResultsFile', 'Shape', 'Timed', 'load_shape',
+           'shape_basis', 'shape_descriptors', 'shape_geodesics', 'pair_ground_truth', 'run_pair', 'run_pair_naive',
+           'Ref', 'Plan', 'plan_sweep', 'SweepResult', 'aggregate', 'sweep', 'plot_accuracy_vs_mu']
 
 # %% ../nbs/08_batch.ipynb #b853e5b9
 from .datasets import PairSpec, as_pairs
@@ -395,6 +395,8 @@ def aggregate(rows:list[dict]) -> list[dict]:
                         **{m: (float(np.mean([r[m] for r in ok])) if ok else None) for m in METRICS}))
     return out
 
+WORKER_UNSET = ("MALLOC_TRIM_THRESHOLD_",)   # variables Dask's nannies would set that the local cluster's workers go without
+
 def _open_client(client, scheduler, n_workers, threads_per_worker, processes):
     "(client, things to close)."
     if client is not None: return client, []
@@ -402,7 +404,9 @@ def _open_client(client, scheduler, n_workers, threads_per_worker, processes):
     if scheduler:
         c = Client(scheduler)
         return c, [c]
-    cluster = LocalCluster(n_workers=n_workers, threads_per_worker=threads_per_worker, processes=processes, dashboard_address=None)
+    import dask
+    with dask.config.set({f"distributed.nanny.pre-spawn-environ.{k}": None for k in WORKER_UNSET}):   # see above
+        cluster = LocalCluster(n_workers=n_workers, threads_per_worker=threads_per_worker, processes=processes, dashboard_address=None)
     c = Client(cluster)
     return c, [c, cluster]
 

@@ -120,6 +120,19 @@ def test_sweep_equals_match_and_cli(wolf, tmp_path):
     assert all(close(rows["hamiltonian"][m], cli[m]) for m in METRICS), (rows["hamiltonian"], cli)
 
 
+def test_local_cluster_workers_environment():
+    "The sweep's own worker processes run without Dask's MALLOC_TRIM_THRESHOLD_ (it halves a pair's speed) and keep one BLAS thread each."
+    from fmhamil.batch import WORKER_UNSET, _open_client
+    c, closing = _open_client(None, None, 1, 1, True)
+    try:
+        env = next(iter(c.run(lambda: {k: os.environ.get(k) for k in (*WORKER_UNSET, "OMP_NUM_THREADS")}).values()))
+    finally:
+        for x in closing: x.close()
+    assert env == {**{k: None for k in WORKER_UNSET}, "OMP_NUM_THREADS": "1"}, env
+    import dask
+    assert dask.config.get("distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_") is not None   # the config is left as it was
+
+
 def test_sweep_on_row_ground_truth_equals_cli(data_dir, tmp_path, client):
     "A FAUST_r pair with its .vts rows: the sweep row equals `fmhamil match --gt auto` (rows found beside the meshes)."
     spec = collection_pairs(data_dir / "faust_r", "all")[1]
