@@ -63,10 +63,14 @@ def cache_save(path:Path|None, arrays:dict, meta:dict) -> None:
         warnings.warn(f"could not write the basis cache ({e}); continuing without it.")
 
 # %% ../nbs/03b_cache.ipynb #cb000002
+_MEMO_LOCK = threading.Lock()
+
 def remember(store:dict, key, make, size:int):
-    "`store[key]`, built by `make()` on a miss; the oldest entry is dropped beyond `size` entries (an in-memory memo the caller owns)."
-    if key not in store:
-        value = make()
-        if len(store) >= size: store.pop(next(iter(store)))
+    "`store[key]`, built by `make()` on a miss; the oldest entries are dropped beyond `size` entries (an in-memory memo the caller owns; `size` may change between calls, e.g. from a memory budget)."
+    try: return store[key]
+    except KeyError: pass
+    value = make()                                  # outside the lock: two threads may build different entries at once
+    with _MEMO_LOCK:
+        while store and len(store) >= size: store.pop(next(iter(store)))
         store[key] = value
-    return store[key]
+    return value

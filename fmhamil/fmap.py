@@ -14,6 +14,7 @@ import scipy.linalg as sla
 import scipy.sparse as sp
 
 from .basis import Basis, as_basis
+from .cache import digest, remember
 from .descriptor import subsample_descriptors
 from .parallel import both
 from .errors import ConvergenceError, NonFiniteError, NonManifoldError, OptionError, ShapeError
@@ -114,6 +115,18 @@ def orientation_operators(mesh:TriMesh, basis:Basis, F, k:int|None=None) -> np.n
     return _stack(acc, d, k)
 
 # %% ../nbs/05_fmap.ipynb #51449cf6
+_OPERATORS: dict = {}               # one shape's operator stacks, by the content of what determines them: a sweep's
+_OPERATOR_MEMORY = 512 * 2 ** 20    # worker meets each shape in many pairs (at most this many bytes kept)
+
+def _shape_operators(kind:str, mesh:TriMesh|None, basis:Basis, F:np.ndarray, k:int) -> np.ndarray:
+    "One shape's stack of `kind` ('descr': multiplicative, 'orient': orientation; read-only), remembered across problems."
+    key = (kind, digest(basis.vectors[:, :k], basis.mass, F), None if mesh is None else mesh.key)
+    def make():
+        S = multiplicative_operators(basis, F, k) if kind == "descr" else orientation_operators(mesh, basis, F, k)
+        S.setflags(write=False)                       # shared by every problem that meets this shape
+        return S
+    return remember(_OPERATORS, key, make, max(2, _OPERATOR_MEMORY // (8 * F.shape[1] * k * k)))
+
 class FMapProblem:
     "Reduced data of a functional-map problem source → target: A (k_s, d), B (k_t, d), scaled eigenvalues, operator stacks on demand."
     @takes_mesh
@@ -178,13 +191,13 @@ class FMapProblem:
             F_s, F_t = self._F_ops
             # the two shapes' stacks side by side (fmhamil.parallel.both)
             if kind == "descr":
-                ops = both(lambda a: multiplicative_operators(*a), (self.Bs, F_s, self.k_s), (self.Bt, F_t, self.k_t))
+                ops = both(lambda a: _shape_operators(kind, *a), (None, self.Bs, F_s, self.k_s), (None, self.Bt, F_t, self.k_t))
             else:
                 if self.source_mesh is None or self.target_mesh is None:
                     raise OptionError("the orientation term needs the meshes: build FMapProblem(source_mesh, target_mesh, ...).")
                 # peak of one: the face arrays ∇Φ (3k per face), ∇f, n × ∇f (3d each), Ψ (k): 8·m·(4k + 6d) bytes
                 m = max(self.source_mesh.n_faces, self.target_mesh.n_faces)
-                ops = both(lambda a: orientation_operators(*a), (self.source_mesh, self.Bs, F_s, self.k_s),
+                ops = both(lambda a: _shape_operators(kind, *a), (self.source_mesh, self.Bs, F_s, self.k_s),
                            (self.target_mesh, self.Bt, F_t, self.k_t),
                            memory=8 * m * (4 * max(self.k_s, self.k_t) + 6 * F_s.shape[1]))
             if self.normalize_ops:
