@@ -325,17 +325,20 @@ class _Sampled:
             kf = self.W.shape[1]
             self._X32 = np.ascontiguousarray(self.X[:, :kf], np.float32)
             self._V32 = np.ascontiguousarray(self.Vt[:, :kf], np.float32)
-            self._buf = np.empty(self._V32.shape, np.float32)
+            self._buf = np.empty(self._V32.size, np.float32)            # a C-ordered (n_t, k_s) view each step
+            self._mark = np.zeros(self._V32.shape[0], bool)
         k_t, k_s = C.shape; n_t = self._V32.shape[0]
         if space == "source":                      # rows Φ_t[j]·C, only for the rows a walk reaches
-            Q, M, Y = self._X32[:, :k_s], C.astype(np.float32), self._buf
+            Q, M = np.ascontiguousarray(self._X32[:, :k_s]), C.astype(np.float32)   # contiguous rows: faster gathers
+            Y, mark = self._buf[:n_t * k_s].reshape(n_t, k_s), self._mark
             have, y2 = np.zeros(n_t, bool), np.empty(n_t, np.float32)
             def rows(j):
                 need = j[~have[j]]
-                if need.size:
-                    need = np.unique(need); R = self._V32[need, :k_t] @ M
-                    Y[need, :k_s] = R; y2[need] = _rowsq(R); have[need] = True
-                return Y[j, :k_s], y2[j]
+                if need.size:                      # the distinct new rows, sorted, by a mark (no sort)
+                    mark[need] = True; need = np.flatnonzero(mark); mark[need] = False
+                    R = self._V32[need, :k_t] @ M
+                    Y[need] = R; y2[need] = _rowsq(R); have[need] = True
+                return Y[j], y2[j]
         else:                                      # rows Φ_s[i]·Cᵀ against the fixed Φ_t
             Q = self._X32[:, :k_s] @ C.T.astype(np.float32)
             Y = self._V32[:, :k_t]; y2 = _rowsq(Y)
@@ -343,7 +346,8 @@ class _Sampled:
         g = start.copy()
         if self.tgt is not None:                   # a second start: the nearest sampled target (jumps across the shape)
             Yt, yt = rows(self.tgt)
-            c = self.tgt[(yt[None, :] - 2 * (Q @ Yt.T)).argmin(1)]
+            P = Q @ (-2 * Yt).T; P += yt           # ‖y‖² − 2q·y in one buffer (×2 is exact: the same values)
+            c = self.tgt[P.argmin(1)]
             (Yg, yg), (Yc, yc) = rows(g), rows(c)
             g = np.where(yc - 2 * _rowdot(Q, Yc) < yg - 2 * _rowdot(Q, Yg), c, g)
         return _walk(Q, rows, g, *graph)
