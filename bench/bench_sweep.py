@@ -8,12 +8,14 @@ default pipeline) in a fresh output file, so no basis is reused across runs. Pri
 sweep command (interpreter start included), wall / pairs (the amortised cost), and from the sweep's rows the mean
 per-shape work (load, basis, descriptors: each row holds the seconds of its two shapes' shared results; the geodesic
 index of its target) and the mean per-pair work (fit, select, refine, conversion, evaluation), in seconds of one
-worker (the workers run side by side). The machine has two cores shared with
-other jobs: compare the rows of one run.
+worker (the workers run side by side), and the peak memory of the largest process so far (resident set of the
+sweep command or one of its worker processes: getrusage of the finished children). The machine has two cores shared
+with other jobs: compare the rows of one run.
 """
 import argparse
 import csv
 import os
+import resource
 import subprocess
 import sys
 import time
@@ -37,7 +39,7 @@ def main(argv=None) -> int:
     work = Path(a.work); work.mkdir(parents=True, exist_ok=True)
     exe = Path(sys.executable).with_name("fmhamil")
     print(f"fmhamil sweep on {a.collection}, the first N shapes, all ordered pairs; load average {os.getloadavg()[0]:.1f}")
-    print(f"{'shapes':>6} {'pairs':>6} {'wall s':>8} {'s/pair':>7} {'per shape s':>12} {'per pair s':>11}   per-pair stages (mean s)")
+    print(f"{'shapes':>6} {'pairs':>6} {'wall s':>8} {'s/pair':>7} {'per shape s':>12} {'per pair s':>11} {'peak MB':>8}   per-pair stages (mean s)")
     for n in (int(x) for x in a.shapes.split(",")):
         sel = names[:n]
         pairs = work / f"pairs_{n}.txt"
@@ -54,7 +56,8 @@ def main(argv=None) -> int:
         shape_s = sum(f(r, SHAPE[:3]) / 2 + float(r["time_geodesics"] or 0) for r in rows) / len(rows)
         pair_s = sum(f(r, PAIR) for r in rows) / len(rows)
         stages = " ".join(f"{k[5:]} {sum(float(r[k] or 0) for r in rows) / len(rows):.2f}" for k in PAIR)
-        print(f"{n:>6} {len(rows):>6} {wall:>8.1f} {wall / len(rows):>7.2f} {shape_s:>12.2f} {pair_s:>11.2f}   {stages}", flush=True)
+        peak = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024      # KB on Linux
+        print(f"{n:>6} {len(rows):>6} {wall:>8.1f} {wall / len(rows):>7.2f} {shape_s:>12.2f} {pair_s:>11.2f} {peak:>8.0f}   {stages}", flush=True)
     return 0
 
 
