@@ -125,7 +125,7 @@ def _shape_operators(kind:str, mesh:TriMesh|None, basis:Basis, F:np.ndarray, k:i
         S = multiplicative_operators(basis, F, k) if kind == "descr" else orientation_operators(mesh, basis, F, k)
         S.setflags(write=False)                       # shared by every problem that meets this shape
         return S
-    return remember(_OPERATORS, key, make, max(2, _OPERATOR_MEMORY // (8 * F.shape[1] * k * k)))
+    return remember(_OPERATORS, key, make, max(2, _OPERATOR_MEMORY // max(1, 8 * F.shape[1] * k * k)))
 
 class FMapProblem:
     "Reduced data of a functional-map problem source → target: A (k_s, d), B (k_t, d), scaled eigenvalues, operator stacks on demand."
