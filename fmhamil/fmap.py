@@ -118,9 +118,9 @@ def orientation_operators(mesh:TriMesh, basis:Basis, F, k:int|None=None) -> np.n
 _OPERATORS: dict = {}               # one shape's operator stacks, by the content of what determines them: a sweep's
 _OPERATOR_MEMORY = 512 * 2 ** 20    # worker meets each shape in many pairs (at most this many bytes kept)
 
-def _shape_operators(kind:str, mesh:TriMesh|None, basis:Basis, F:np.ndarray, k:int) -> np.ndarray:
-    "One shape's stack of `kind` ('descr': multiplicative, 'orient': orientation; read-only), remembered across problems."
-    key = (kind, digest(basis.vectors[:, :k], basis.mass, F), None if mesh is None else mesh.key)
+def _shape_operators(kind:str, mesh:TriMesh|None, basis:Basis, F:np.ndarray, k:int, content:str) -> np.ndarray:
+    "One shape's stack of `kind` ('descr': multiplicative, 'orient': orientation; read-only), remembered across problems; `content`: the `digest` of the basis block, masses and F."
+    key = (kind, content, None if mesh is None else mesh.key)
     def make():
         S = multiplicative_operators(basis, F, k) if kind == "descr" else orientation_operators(mesh, basis, F, k)
         S.setflags(write=False)                       # shared by every problem that meets this shape
@@ -149,7 +149,7 @@ class FMapProblem:
         if n_ops is not None and n_ops < F_s.shape[1]:
             F_s, F_t = subsample_descriptors(F_s, n_ops), subsample_descriptors(F_t, n_ops)
         self._F_ops, self.normalize_ops = (F_s, F_t), normalize_ops
-        self._ops, self._comms, self.op_scales = {}, {}, {}
+        self._ops, self._comms, self.op_scales, self._contents = {}, {}, {}, None
 
     def _set_values(self, values_s, values_t, scale:bool):
         self.values_s, self.values_t = np.asarray(values_s, float), np.asarray(values_t, float)
@@ -169,7 +169,7 @@ class FMapProblem:
             raise ShapeError(f"values_s {vs.shape} / values_t {vt.shape} must match the rows of A {A.shape} / B {B.shape}.")
         self.source_mesh = self.target_mesh = self.Bs = self.Bt = None
         self.A, self.B, self._F_ops, self.normalize_ops = A, B, None, False
-        self._ops, self._comms, self.op_scales = {}, {}, {}
+        self._ops, self._comms, self.op_scales, self._contents = {}, {}, {}, None
         self._set_values(vs, vt, scale_eigenvalues)
         for key, pair in (("descr", D), ("orient", O)):
             if pair is not None: self._ops[key] = _check_ops(pair, A.shape[0], B.shape[0], key)
@@ -189,16 +189,20 @@ class FMapProblem:
             if self._F_ops is None:
                 raise OptionError(f"this problem was built from arrays without {kind!r} operators; pass them to from_arrays.")
             F_s, F_t = self._F_ops
+            if self._contents is None:             # each shape's content hash, once for both kinds of stack
+                self._contents = both(lambda a: digest(a[0].vectors[:, :a[2]], a[0].mass, a[1]), (self.Bs, F_s, self.k_s),
+                                      (self.Bt, F_t, self.k_t))
+            hs, ht = self._contents
             # the two shapes' stacks side by side (fmhamil.parallel.both)
             if kind == "descr":
-                ops = both(lambda a: _shape_operators(kind, *a), (None, self.Bs, F_s, self.k_s), (None, self.Bt, F_t, self.k_t))
+                ops = both(lambda a: _shape_operators(kind, *a), (None, self.Bs, F_s, self.k_s, hs), (None, self.Bt, F_t, self.k_t, ht))
             else:
                 if self.source_mesh is None or self.target_mesh is None:
                     raise OptionError("the orientation term needs the meshes: build FMapProblem(source_mesh, target_mesh, ...).")
                 # peak of one: the face arrays ∇Φ (3k per face), ∇f, n × ∇f (3d each), Ψ (k): 8·m·(4k + 6d) bytes
                 m = max(self.source_mesh.n_faces, self.target_mesh.n_faces)
-                ops = both(lambda a: _shape_operators(kind, *a), (self.source_mesh, self.Bs, F_s, self.k_s),
-                           (self.target_mesh, self.Bt, F_t, self.k_t),
+                ops = both(lambda a: _shape_operators(kind, *a), (self.source_mesh, self.Bs, F_s, self.k_s, hs),
+                           (self.target_mesh, self.Bt, F_t, self.k_t, ht),
                            memory=8 * m * (4 * max(self.k_s, self.k_t) + 6 * F_s.shape[1]))
             if self.normalize_ops:
                 # one constant per descriptor, shared by both shapes: RMS size of a column, like the identity's
@@ -223,7 +227,7 @@ class FMapProblem:
         new._set_values(self.values_s[:k_s], self.values_t[:k_t], self.scale_eigenvalues)
         # operator entries (k, l) only involve φ_k and φ_l: truncating a stack is slicing it
         new._ops = {key: (s[:, :k_s, :k_s], t[:, :k_t, :k_t]) for key, (s, t) in self._ops.items()}
-        new._comms = {}
+        new._comms, new._contents = {}, None   # other sizes: other content hashes
         return new
 
     def __repr__(self):

@@ -14,7 +14,7 @@ import scipy.sparse as sp
 from scipy.sparse import csgraph
 
 from .basis import Basis
-from .cache import remember
+from .cache import digest, remember
 from .errors import OptionError, ShapeError
 from .fmap import FMapProblem, fmap_energy, fmap_hessian, fmap_rhs, solve_lbfgs
 from .mesh import TriMesh, edge_lengths, edges, takes_mesh, total_area
@@ -154,7 +154,7 @@ def geodesic_distortion(source:TriMesh, target:TriMesh, p2p, samples:int=DISTORT
     n = source.n_vertices if v is None else v.size
     T = as_p2p(p2p, n, target.n_vertices, "p2p")
     m = min(as_count(samples, "samples"), n)
-    vk = None if v is None else hash(v.tobytes())
+    vk = None if v is None else digest(v)
     def make():
         s = farthest_samples(source, m, among=v)
         return s, _sample_distances(source, s)
