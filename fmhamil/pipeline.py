@@ -26,7 +26,7 @@ from .mesh import PreparedMesh, TriMesh, normalize_unit_area, prepare_mesh, take
 from .parallel import both
 from .pointmap import fmap_to_p2p, icp_refine, p2p_to_fmap, zoomout
 from .registry import BASES, basis_kind, compute_basis
-from .starts import distinct_maps, grow_starts, map_score, score_subset, start_score
+from .starts import distinct_maps, final_score, grow_starts, map_score, score_subset, start_score
 from .validate import as_count, as_p2p, as_vertex_array
 
 # %% auto #0
@@ -269,7 +269,7 @@ _SELECT_FACES = 4000      # ... and scored on this many source faces (a fixed ra
 _SELECT_GAP = 1.0         # ... unless their scores differ by less than this: then on every face
 _REFINED_STARTS = 3       # many starts: at most this many at 60 functions are refined to k_final and scored again:
 _DISTINCT = 0.3           # ... those farther than this from every better one (relative Frobenius distance of C) ...
-_REFINE_GAP = 0.03        # ... scoring within this fraction of the best
+_REFINE_GAP = 0.03        # ... scoring within this fraction of the best; several are told apart by starts.final_score
 
 # %% ../nbs/05b_pipeline.ipynb #6b116bdd
 def _descriptor_pair(o:MatchOptions, arrays, Ds:Basis, Dt:Basis, source:TriMesh, target:TriMesh):
@@ -426,9 +426,14 @@ def _match_prepared(source:TriMesh, target:TriMesh, o:MatchOptions, protocol:str
         # a big source with several candidates: each scored on a subset, the winner converted whole
         v = score_subset(source.n_vertices) if len(cands) > 1 else None
         done = [(n, C0, *_refine(C0, Bs, Bt, o, target, C0.shape[0], v)) for n, C0, _ in cands]
-        final = [start_score(C, Bs, Bt, T, v) for _, _, C, T, _, _ in done]
+        t1 = time.perf_counter()
+        if len(done) > 1:               # a choice to make: distortion and fine-scale curvature weigh in (fmhamil.starts)
+            csign = outward_sign(source) * outward_sign(target)
+            final = [final_score(C, Bs, Bt, T, source, target, v, csign) for _, _, C, T, _, _ in done]
+        else:
+            final = [start_score(C, Bs, Bt, T, v) for _, _, C, T, _, _ in done]
         name, C0, C, T, _, _ = done[int(np.argmax(final))]
-        t_ref, t_conv = sum(d[4] for d in done), sum(d[5] for d in done)
+        t_ref, t_conv = sum(d[4] for d in done) + time.perf_counter() - t1, sum(d[5] for d in done)
         if v is not None:
             t1 = time.perf_counter()
             T = fmap_to_p2p(C, Bs.truncate(C.shape[1]), Bt.truncate(C.shape[0]))

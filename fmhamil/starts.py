@@ -15,16 +15,19 @@ from scipy.sparse import csgraph
 
 from .basis import Basis
 from .cache import digest, remember
+from .curvature import boundary_vertex_mask, heat_smooth, mean_curvature
 from .errors import OptionError, ShapeError
 from .fmap import FMapProblem, fmap_energy, fmap_hessian, fmap_rhs, solve_lbfgs
 from .mesh import TriMesh, edge_lengths, edges, takes_mesh, total_area
+from .operators import mass
 from .pointmap import fmap_to_p2p, knn, zoomout
 from .validate import as_count, as_p2p, as_vertex_indices
 
 # %% auto #0
-__all__ = ['DISTORTION_SAMPLES', 'DISTORTION_WEIGHT', 'sign_starts', 'descriptor_starts', 'regularized_zoomout', 'coverage',
-           'spectral_residual', 'start_score', 'farthest_samples', 'geodesic_distortion', 'map_score', 'distinct_maps',
-           'score_subset', 'grow_starts', 'multistart']
+__all__ = ['DISTORTION_SAMPLES', 'DISTORTION_WEIGHT', 'CURVATURE_TIME', 'FINAL_DISTORTION_WEIGHT', 'CURVATURE_WEIGHT',
+           'sign_starts', 'descriptor_starts', 'regularized_zoomout', 'coverage', 'spectral_residual', 'start_score',
+           'farthest_samples', 'geodesic_distortion', 'map_score', 'fine_curvature', 'curvature_residual',
+           'final_score', 'distinct_maps', 'score_subset', 'grow_starts', 'multistart']
 
 # %% ../nbs/05aa_starts.ipynb #st000006
 _MAX_SIGN_FUNCTIONS = 16      # 2**15 patterns: beyond this the exhaustive search is not cheap any more
@@ -168,6 +171,53 @@ def geodesic_distortion(source:TriMesh, target:TriMesh, p2p, samples:int=DISTORT
 def map_score(C, Bs:Basis, Bt:Basis, p2p, source:TriMesh, target:TriMesh, vertices=None) -> float:
     "`start_score` − DISTORTION_WEIGHT · `geodesic_distortion`: larger is better (with `vertices`: p2p holds their images only)."
     return start_score(C, Bs, Bt, p2p, vertices) - DISTORTION_WEIGHT * geodesic_distortion(source, target, p2p, vertices=vertices)
+
+# %% ../nbs/05aa_starts.ipynb #st000031
+CURVATURE_TIME = 1e-4          # heat-smoothing time (unit-area shape) of the mean curvature the final choice compares
+FINAL_DISTORTION_WEIGHT = 5.0  # final_score = start_score - FINAL_DISTORTION_WEIGHT * distortion ...
+CURVATURE_WEIGHT = 0.4         # ... - CURVATURE_WEIGHT * curvature residual
+
+_CURVATURES: dict = {}         # each shape's smoothed curvature and weights, for the candidates of its pairs
+
+@takes_mesh
+def fine_curvature(mesh:TriMesh, t:float=CURVATURE_TIME) -> tuple[np.ndarray, np.ndarray]:
+    "(h (n,), w (n,)): the mean curvature of the unit-area shape, clipped to its 1–99 % quantiles (inner vertices) and heat-smoothed for time `t` (unit-area units), and the vertex areas as weights, 0 on the boundary (H is not defined there)."
+    def make():
+        inner = ~boundary_vertex_mask(mesh)
+        H = mean_curvature(mesh)
+        lo, hi = np.quantile(H[inner], [0.01, 0.99]) if inner.any() else (0.0, 0.0)
+        h = heat_smooth(mesh, np.clip(H, lo, hi), t) * np.sqrt(total_area(mesh))   # of the unit-area shape: scale-free
+        h.setflags(write=False)
+        w = mass(mesh) * inner
+        w.setflags(write=False)
+        return h, w
+    return remember(_CURVATURES, (mesh.key, float(t)), make, 8)
+
+def _weighted_var(h:np.ndarray, w:np.ndarray) -> float:
+    W = w.sum()
+    if not W > 0: return 0.0
+    m = (w * h).sum() / W
+    return float((w * (h - m) ** 2).sum() / W)
+
+@takes_mesh
+def curvature_residual(source:TriMesh, target:TriMesh, p2p, sign:int=1, vertices=None) -> float:
+    "r_H(T): area-weighted mean squared difference of the fine-scale mean curvatures (`fine_curvature`) of source vertices and their images, over the shapes' pooled variance: near 0 for a right map, about 2 for an unrelated one; `sign` −1 when exactly one shape is inside-out; with `vertices`, p2p holds their images only."
+    if sign not in (1, -1): raise OptionError(f"sign must be 1 or -1, got {sign!r}.")
+    v = np.arange(source.n_vertices) if vertices is None else as_vertex_indices(vertices, source.n_vertices, "vertices")
+    T = as_p2p(p2p, v.size, target.n_vertices, "p2p")
+    hs, ws = fine_curvature(source); ht, wt = fine_curvature(target)
+    w = ws[v] * (wt[T] > 0)
+    pooled = 0.5 * (_weighted_var(hs, ws) + _weighted_var(ht, wt))
+    if not (w.sum() > 0 and pooled > 0): return 0.0     # all boundary, or flat shapes: no signal
+    r = hs[v] - sign * ht[T]
+    return float((w * r * r).sum() / w.sum() / pooled)
+
+@takes_mesh
+def final_score(C, Bs:Basis, Bt:Basis, p2p, source:TriMesh, target:TriMesh, vertices=None, sign:int=1) -> float:
+    "`start_score` − FINAL_DISTORTION_WEIGHT · `geodesic_distortion` − CURVATURE_WEIGHT · `curvature_residual`: the score of the last choice among refined candidates; larger is better (with `vertices`: p2p holds their images only)."
+    return (start_score(C, Bs, Bt, p2p, vertices)
+            - FINAL_DISTORTION_WEIGHT * geodesic_distortion(source, target, p2p, vertices=vertices)
+            - CURVATURE_WEIGHT * curvature_residual(source, target, p2p, sign, vertices))
 
 # %% ../nbs/05aa_starts.ipynb #st000014
 def _basins(Cs, tol:float) -> list[int]:

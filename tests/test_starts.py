@@ -9,8 +9,9 @@ from fmhamil.descriptor import descriptors
 from fmhamil.errors import OptionError, ShapeError
 from fmhamil.fmap import FMapProblem, fmap_energy
 from fmhamil.pointmap import fmap_to_p2p, knn, p2p_to_fmap
-from fmhamil.mesh import TriMesh, icosphere
-from fmhamil.starts import (DISTORTION_WEIGHT, coverage, distinct_maps, farthest_samples, geodesic_distortion, grow_starts, map_score, multistart,
+from fmhamil.mesh import TriMesh, boundary_edges, icosphere
+from fmhamil.starts import (CURVATURE_WEIGHT, DISTORTION_WEIGHT, FINAL_DISTORTION_WEIGHT, coverage, curvature_residual, distinct_maps,
+                            farthest_samples, final_score, fine_curvature, geodesic_distortion, grow_starts, map_score, multistart,
                             regularized_zoomout, score_subset, sign_starts, spectral_residual,
                             start_score)
 
@@ -216,3 +217,48 @@ def test_map_score_prefers_the_exact_map_to_a_folded_one(pair, bases):
     assert sc(pair.gt) > sc(folded) + 0.05
     assert sc(pair.gt) == pytest.approx(start_score(p2p_to_fmap(pair.gt, Bs, Bt), Bs, Bt, pair.gt)
                                         - DISTORTION_WEIGHT * geodesic_distortion(pair.source, pair.target, pair.gt))
+
+
+def test_curvature_residual_known_answers_and_invariances(pair):
+    S, T, gt = pair.source, pair.target, pair.gt
+    ref = curvature_residual(S, T, gt)
+    unrelated = np.random.default_rng(5).integers(0, T.n_vertices, S.n_vertices)
+    assert ref < 0.05 and curvature_residual(S, T, unrelated) > 1.5          # ~0 for the exact map, ~2 for noise
+    assert curvature_residual(S, S, np.arange(S.n_vertices)) == 0.0
+    R, _ = np.linalg.qr(np.random.default_rng(1).normal(size=(3, 3)))
+    R = R * np.sign(np.linalg.det(R))                                          # a rotation: keeps the normals outward
+    moved = TriMesh(3.7 * T.vertices @ R.T + [1.0, -2.0, 0.5], T.faces)      # units and motion drop out
+    assert curvature_residual(S, moved, gt) == pytest.approx(ref, rel=1e-6)
+    p = np.random.default_rng(2).permutation(T.n_vertices)                    # new target vertex j is old p[j]
+    assert curvature_residual(S, TriMesh(T.vertices[p], np.argsort(p)[T.faces]), np.argsort(p)[gt]) == pytest.approx(ref, rel=1e-9)
+    inside_out = TriMesh(T.vertices, T.faces[:, ::-1])                         # H changes sign with the normals ...
+    assert curvature_residual(S, inside_out, gt, sign=-1) == pytest.approx(ref, rel=1e-9)
+    assert curvature_residual(S, inside_out, gt) > 10 * ref                    # ... which sign=-1 undoes
+    v = np.sort(np.random.default_rng(4).choice(S.n_vertices, 600, replace=False))
+    assert curvature_residual(S, T, gt[v], vertices=v) == pytest.approx(ref, rel=0.3)
+
+
+def test_curvature_residual_on_an_open_mesh_and_bad_input(pair):
+    S, T, gt = pair.source, pair.target, pair.gt
+    ico = icosphere(3)
+    keep = ico.vertices[ico.faces].mean(1)[:, 2] > -0.3                        # a cap: its rim is a boundary
+    used = np.unique(ico.faces[keep]); at = np.full(ico.n_vertices, -1); at[used] = np.arange(used.size)
+    cap = TriMesh(ico.vertices[used], at[ico.faces[keep]])
+    h, w = fine_curvature(cap)
+    rim = np.isin(np.arange(cap.n_vertices), np.unique(boundary_edges(cap)))
+    assert rim.any() and np.all(w[rim] == 0) and np.all(w[~rim] > 0) and not h.flags.writeable
+    assert curvature_residual(cap, cap, np.arange(cap.n_vertices)) == 0.0
+    assert np.isfinite(curvature_residual(cap, cap, np.roll(np.arange(cap.n_vertices), 7)))
+    with pytest.raises(OptionError, match="sign"): curvature_residual(S, T, gt, sign=0)
+    with pytest.raises(ShapeError): curvature_residual(S, T, gt[:-1])
+    with pytest.raises(ShapeError): curvature_residual(S, T, np.full(S.n_vertices, T.n_vertices))
+
+
+def test_final_score_weighs_distortion_and_curvature(pair, bases):
+    Bs, Bt = bases
+    C = p2p_to_fmap(pair.gt, Bs, Bt)
+    want = (start_score(C, Bs, Bt, pair.gt) - FINAL_DISTORTION_WEIGHT * geodesic_distortion(pair.source, pair.target, pair.gt)
+            - CURVATURE_WEIGHT * curvature_residual(pair.source, pair.target, pair.gt))
+    assert final_score(C, Bs, Bt, pair.gt, pair.source, pair.target) == pytest.approx(want, rel=1e-12)
+    folded, _ = _folded(pair)
+    assert final_score(C, Bs, Bt, pair.gt, pair.source, pair.target) > final_score(p2p_to_fmap(folded, Bs, Bt), Bs, Bt, folded, pair.source, pair.target) + 0.05
