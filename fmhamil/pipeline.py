@@ -187,7 +187,7 @@ class MatchOptions:
     refine: str = _opt("zoomout", "refinement of the fitted map", choices=REFINEMENTS)
     k_final: int = _opt(150, "functions after ZoomOut", kind="count")
     k_start: int = _opt(30, "leading block of the fitted map that ZoomOut starts from", kind="count")
-    step: int = _opt(2, "functions ZoomOut adds per step", kind="count")
+    step: int = _opt(5, "functions ZoomOut adds per step", kind="count")
     orientation: str = _opt("auto", "orientation handling: auto (both candidates, the better kept), term (the term only), none", choices=ORIENTATIONS)
     start: str = _opt("multi", "how the map starts: multi (sign and descriptor starts grown by ZoomOut, the one covering most of the target kept), fit (one fit at k)", choices=STARTS)
     samples: int|str = _opt(2000, "source vertices the refinement iterates on ('all': every vertex)", kind="count_or_all")
