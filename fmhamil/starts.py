@@ -191,7 +191,7 @@ def fine_curvature(mesh:TriMesh, t:float=CURVATURE_TIME) -> tuple[np.ndarray, np
         w = mass(mesh) * inner
         w.setflags(write=False)
         return h, w
-    return remember(_CURVATURES, (mesh.key, float(t)), make, 8)
+    return remember(_CURVATURES, (mesh.key, t), make, 8)          # heat_smooth checks t
 
 def _weighted_var(h:np.ndarray, w:np.ndarray) -> float:
     W = w.sum()

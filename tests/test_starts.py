@@ -250,6 +250,8 @@ def test_curvature_residual_on_an_open_mesh_and_bad_input(pair):
     assert curvature_residual(cap, cap, np.arange(cap.n_vertices)) == 0.0
     assert np.isfinite(curvature_residual(cap, cap, np.roll(np.arange(cap.n_vertices), 7)))
     with pytest.raises(OptionError, match="sign"): curvature_residual(S, T, gt, sign=0)
+    with pytest.raises(OptionError, match="t must"): fine_curvature(S, t=-1.0)
+    with pytest.raises(OptionError, match="t must"): fine_curvature(S, t="short")
     with pytest.raises(ShapeError): curvature_residual(S, T, gt[:-1])
     with pytest.raises(ShapeError): curvature_residual(S, T, np.full(S.n_vertices, T.n_vertices))
 
