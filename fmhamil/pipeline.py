@@ -373,7 +373,8 @@ def _match_prepared(source:TriMesh, target:TriMesh, o:MatchOptions, protocol:str
     if meshes[0] is not None and (Bs.mesh_key not in (None, source.key) or Bt.mesh_key not in (None, target.key)):
         raise ShapeError("the bases were computed on other meshes than source / target; pass the meshes the bases belong to.")
     prob = FMapProblem(*meshes, Bs, Bt, F_s, F_t, k_s=k_fit, k_t=k_fit)
-    sign = outward_sign(source) * outward_sign(target) if o.w_orient else 1
+    outward = outward_sign(source) * outward_sign(target)       # -1: exactly one shape is inside-out
+    sign = outward if o.w_orient else 1
     info["outward_sign"] = sign
     problems = [prob]
     if o.w_orient:
@@ -428,8 +429,7 @@ def _match_prepared(source:TriMesh, target:TriMesh, o:MatchOptions, protocol:str
         done = [(n, C0, *_refine(C0, Bs, Bt, o, target, C0.shape[0], v)) for n, C0, _ in cands]
         t1 = time.perf_counter()
         if len(done) > 1:               # a choice to make: distortion and fine-scale curvature weigh in (fmhamil.starts)
-            csign = outward_sign(source) * outward_sign(target)
-            final = [final_score(C, Bs, Bt, T, source, target, v, csign) for _, _, C, T, _, _ in done]
+            final = [final_score(C, Bs, Bt, T, source, target, v, outward) for _, _, C, T, _, _ in done]
         else:
             final = [start_score(C, Bs, Bt, T, v) for _, _, C, T, _, _ in done]
         name, C0, C, T, _, _ = done[int(np.argmax(final))]
