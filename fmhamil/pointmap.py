@@ -319,15 +319,8 @@ class _Sampled:
         "The final map of all source vertices (or of `vertices`) onto all target vertices."
         return _embedded_nn(C, self.Vs if vertices is None else self.Vs[vertices], self.Vt, space, method)
 
-    def walk_all(self, C:np.ndarray, space:str, T:np.ndarray, graph, vertices=None) -> np.ndarray:
-        "Images of every source vertex (or of `vertices`) under C: each walks from T's image of its nearest sample in the source's first _NEAR_FUNCTIONS functions (a local nearest neighbour)."
-        V = self.Vs if vertices is None else self.Vs[vertices]
-        k0 = min(_NEAR_FUNCTIONS, self.X.shape[1])
-        near = cKDTree(self.X[:, :k0]).query(V[:, :k0])[1]
-        return self.walk(C, space, T[near], graph, np.ascontiguousarray(V[:, :C.shape[1]], np.float32))
-
-    def walk(self, C:np.ndarray, space:str, start:np.ndarray, graph, queries=None) -> np.ndarray:
-        "Images (target vertices) of the sampled source points (or of the float32 rows `queries`) under C (k_t, k_s): walks along `graph` (indptr, indices) from `start` or from the nearest sampled target vertex, whichever is nearer."
+    def walk(self, C:np.ndarray, space:str, start:np.ndarray, graph) -> np.ndarray:
+        "Images (target vertices) of the sampled source points under C (k_t, k_s): walks along `graph` (indptr, indices) from `start` or from the nearest sampled target vertex, whichever is nearer."
         if self._X32 is None:                                            # float32 rows, C-ordered, made once
             kf = self.W.shape[1]
             self._X32 = np.ascontiguousarray(self.X[:, :kf], np.float32)
@@ -335,9 +328,8 @@ class _Sampled:
             self._buf = np.empty(self._V32.size, np.float32)            # a C-ordered (n_t, k_s) view each step
             self._mark = np.zeros(self._V32.shape[0], bool)
         k_t, k_s = C.shape; n_t = self._V32.shape[0]
-        X32 = self._X32 if queries is None else queries
         if space == "source":                      # rows Φ_t[j]·C, only for the rows a walk reaches
-            Q, M = np.ascontiguousarray(X32[:, :k_s]), C.astype(np.float32)   # contiguous rows: faster gathers
+            Q, M = np.ascontiguousarray(self._X32[:, :k_s]), C.astype(np.float32)   # contiguous rows: faster gathers
             Y, mark = self._buf[:n_t * k_s].reshape(n_t, k_s), self._mark
             have, y2 = np.zeros(n_t, bool), np.empty(n_t, np.float32)
             def rows(j):
@@ -348,7 +340,7 @@ class _Sampled:
                     Y[need] = R; y2[need] = _rowsq(R); have[need] = True
                 return Y[j], y2[j]
         else:                                      # rows Φ_s[i]·Cᵀ against the fixed Φ_t
-            Q = X32[:, :k_s] @ C.T.astype(np.float32)
+            Q = self._X32[:, :k_s] @ C.T.astype(np.float32)
             Y = self._V32[:, :k_t]; y2 = _rowsq(Y)
             rows = lambda j: (Y[j], y2[j])
         g = start.copy()
@@ -447,13 +439,11 @@ def local_nn(X, Y, start, graph) -> np.ndarray:
 # %% ../nbs/05a_pointmap.ipynb #d946a09c
 _FINAL_STEPS = 2      # sampled ZoomOut: steps at k_final from the source samples onto every target vertex
 _SEED_TARGETS = 500   # ZoomOut along the target's edges: sampled target vertices that start a second walk
-_NEAR_FUNCTIONS = 8   # final_walk: each source vertex starts from the image of its nearest sample in this many functions
 
 @takes_mesh
 def zoomout(init, Bs, Bt, k_final:int, step:int=1, k_init:int|None=None, samples=3000, seed:int=0,
-            space:str="source", method:str="auto", vertices=None, target_mesh:TriMesh|None=None,
-            final_walk:bool=False) -> tuple[np.ndarray, np.ndarray, dict]:
-    "ZoomOut (Melzi et al. 2019) from a map `init` (C0 (k_t, k_s), or p2p (n_s,) with `k_init`) to k_final functions: (C, p2p (n_s,), info); with `vertices`, p2p holds the images of those source vertices only; with `target_mesh`, sampled steps reach every target vertex by walks along its edges, and with `final_walk` the final map too (local nearest neighbours: cheaper, less precise)."
+            space:str="source", method:str="auto", vertices=None, target_mesh:TriMesh|None=None) -> tuple[np.ndarray, np.ndarray, dict]:
+    "ZoomOut (Melzi et al. 2019) from a map `init` (C0 (k_t, k_s), or p2p (n_s,) with `k_init`) to k_final functions: (C, p2p (n_s,), info); with `vertices`, p2p holds the images of those source vertices only; with `target_mesh`, sampled steps reach every target vertex by walks along its edges."
     t0 = time.perf_counter()
     Vs, _ = _basis_arrays(Bs, "Bs"); Vt, _ = _basis_arrays(Bt, "Bt")
     kmax = min(Vs.shape[1], Vt.shape[1])
@@ -472,8 +462,6 @@ def zoomout(init, Bs, Bt, k_final:int, step:int=1, k_init:int|None=None, samples
         if max(C.shape) > k_final:
             raise ShapeError(f"C0 has shape {C.shape}, larger than k_final = {k_final}; ZoomOut only grows a map "
                              "(truncate C0, or raise k_final).")
-    if final_walk and target_mesh is None:
-        raise OptionError("final_walk walks along the target's edges: pass target_mesh (the target's TriMesh) too.")
     graph = None if target_mesh is None else _graph_csr(target_mesh, Vt.shape[0])
     if graph is not None and isinstance(samples, (int, np.integer)) and not isinstance(samples, bool):
         samples = (samples, min(int(samples), _SEED_TARGETS))     # target samples only seed the walks
@@ -503,14 +491,9 @@ def zoomout(init, Bs, Bt, k_final:int, step:int=1, k_init:int|None=None, samples
             # steps at k_final onto *all* target vertices: they remove the target sampling from the final C
             C = S.to_fmap(S.to_p2p(C, space, method, all_targets=True), k_final, k_final, all_targets=True)
     t1 = time.perf_counter()
-    walks = graph is not None and S.src is not None
-    if v is not None and not v.size: p2p = np.zeros(0, np.int64)
-    elif final_walk and walks:
-        if S._X32 is None: T = S.walk(C, space, T, graph)       # no step was walked: the walks' rows are made here
-        with threadpool_limits(limits=1, user_api="blas"): p2p = S.walk_all(C, space, T, graph, v)
-    else: p2p = S.full_p2p(C, space, method, v)
+    p2p = S.full_p2p(C, space, method, v) if v is None or v.size else np.zeros(0, np.int64)
     t2 = time.perf_counter()
     info = dict(space=space, iterations=len(sizes), sizes=sizes, changed=changed, n_source_samples=S.n_source,
-                n_target_samples=S.n_target, walks=walks, final_walk=bool(final_walk and walks),
+                n_target_samples=S.n_target, walks=graph is not None and S.src is not None,
                 time_iterations=t1 - t0, time_final=t2 - t1, time_total=t2 - t0)
     return C, p2p, info

@@ -259,8 +259,7 @@ def grow_starts(problem:FMapProblem, Bs:Basis, Bt:Basis, target:TriMesh|None=Non
     for i in sorted(set(rep)):
         C = grown[i]
         if k_select > k_grow:
-            C, T, _ = zoomout(C, Bs, Bt, k_select, step=2, samples=select_samples, target_mesh=target, vertices=v,
-                              final_walk=target is not None)   # scored images by walks: same ranking, a third of the time
+            C, T, _ = zoomout(C, Bs, Bt, k_select, step=2, samples=select_samples, target_mesh=target, vertices=v)
         else:
             T = fmap_to_p2p(C, Bs.truncate(k_grow), Bt.truncate(k_grow), vertices=v)
         res[i] = (C, start_score(C, Bs, Bt, T, v))

@@ -445,28 +445,6 @@ def test_zoomout_walks_follow_a_renumbered_target(wolf, zoom):
     assert np.abs(Ca - Cb).max() < 1e-9 and np.array_equal(perm[pb], pa)
 
 
-def test_zoomout_final_walk_is_a_local_minimum(wolf, zoom):
-    "final_walk: the same C, and every image is at least as near (in the embedding) as each of its target neighbours."
-    Bs, Bt, gt, tgt = wolf["Bs"], wolf["Bt"], wolf["gt"], wolf["tgt"]
-    Ce, pe, _ = zoomout(zoom["C20"], Bs, Bt, 40, samples=1000, target_mesh=tgt)
-    Cw, pw, info = zoomout(zoom["C20"], Bs, Bt, 40, samples=1000, target_mesh=tgt, final_walk=True)
-    assert np.array_equal(Ce, Cw) and info["final_walk"]
-    Y, X = Bt.vectors[:, :40] @ Cw, Bs.vectors[:, :40]
-    d = lambda i, j: ((X[i] - Y[j]) ** 2).sum(1)
-    # for every source vertex i and every neighbour j of its image: |x_i - y_T(i)| <= |x_i - y_j| (float32 walk: a margin)
-    nb = adjacency_matrix(tgt).tocsr()
-    deg = np.diff(nb.indptr)[pw]
-    rows = np.repeat(np.arange(Bs.n), deg)
-    cols = nb.indices[np.repeat(nb.indptr[pw], deg) + np.arange(deg.sum()) - np.repeat(np.cumsum(deg) - deg, deg)]
-    assert (d(rows, pw[rows]) <= d(rows, cols) + 1e-5).all()
-    assert 0.5 < np.mean(pw == pe) < 1 and err(pw, gt, tgt) < 1.3 * err(pe, gt, tgt)
-    # a subset of source vertices: the images of the whole walked map (but for float32 near-ties of the rows' products)
-    v = np.arange(0, Bs.n, 7)
-    assert np.mean(zoomout(zoom["C20"], Bs, Bt, 40, samples=1000, target_mesh=tgt, final_walk=True, vertices=v)[1] == pw[v]) > 0.98
-    with pytest.raises(OptionError, match="target_mesh"):
-        zoomout(zoom["C20"], Bs, Bt, 40, samples=1000, final_walk=True)
-
-
 def test_zoomout_walks_need_the_target_mesh(wolf, zoom):
     with pytest.raises(ShapeError, match="target mesh"):
         zoomout(zoom["C20"], wolf["Bs"], wolf["Bt"], 30, samples=1000, target_mesh=icosphere(2))
