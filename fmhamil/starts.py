@@ -175,7 +175,7 @@ def map_score(C, Bs:Basis, Bt:Basis, p2p, source:TriMesh, target:TriMesh, vertic
 # %% ../nbs/05aa_starts.ipynb #st000031
 CURVATURE_TIME = 1e-4          # heat-smoothing time (unit-area shape) of the mean curvature the final choice compares
 FINAL_DISTORTION_WEIGHT = 5.0  # final_score = start_score - FINAL_DISTORTION_WEIGHT * distortion ...
-CURVATURE_WEIGHT = 0.4         # ... - CURVATURE_WEIGHT * curvature residual
+CURVATURE_WEIGHT = 0.25        # ... - CURVATURE_WEIGHT * curvature residual
 
 _CURVATURES: dict = {}         # each shape's smoothed curvature and weights, for the candidates of its pairs
 
