@@ -442,16 +442,24 @@ def fmap_hessian(problem:FMapProblem, alpha:float=1e-1, w_dcomm:float=0.0, w_ori
     "H (k_t·k_s, k_t·k_s) with E(C) = cᵀHc − 2 vec(BAᵀ)ᵀc + ‖B‖², c = C.ravel() (row-major): the energy's quadratic form."
     alpha, w_dcomm, w_orient = _check_weights(alpha, w_dcomm, w_orient)
     kt, ks = problem.k_t, problem.k_s
-    H = np.kron(np.eye(kt), problem.A @ problem.A.T)
+    n, at, as_ = kt * ks, np.arange(kt), np.arange(ks)
+    # the Kronecker products with an identity written into their blocks in place (no dense kron: fewer passes)
+    H = np.zeros((n, n)); H.reshape(kt, ks, kt, ks)[at, :, at, :] = problem.A @ problem.A.T      # I ⊗ AAᵀ
     H[np.diag_indices_from(H)] += alpha * np.square(problem.theta_t[:, None] - problem.theta_s[None, :]).ravel()
+    M = None
     for w, kind in ((w_dcomm, "descr"), (w_orient, "orient")):
         if w:
             Os, Ot = problem.operators(kind)
             p = Os.shape[0]
             S = np.einsum("fjb,flb->jl", Os, Os)                       # Σ_f O_s O_sᵀ
             T = np.einsum("fai,faj->ij", Ot, Ot)                       # Σ_f O_tᵀ O_t
-            K = (Ot.reshape(p, -1).T @ Os.reshape(p, -1)).reshape(kt, kt, ks, ks).transpose(0, 2, 1, 3).reshape(kt * ks, kt * ks)
-            H += w * (np.kron(np.eye(kt), S) + np.kron(T, np.eye(ks)) - K - K.T)   # K = Σ_f O_t ⊗ O_s
+            K = (Ot.reshape(p, -1).T @ Os.reshape(p, -1)).reshape(kt, kt, ks, ks).transpose(0, 2, 1, 3).reshape(n, n)
+            if M is None: M = np.zeros((n, n))
+            else: M.fill(0.0)
+            M4 = M.reshape(kt, ks, kt, ks)
+            M4[at, :, at, :] = S; M4[:, as_, :, as_] += T               # I ⊗ S + T ⊗ I
+            M -= K; M -= K.T; M *= w                                    # K = Σ_f O_t ⊗ O_s
+            H += M
     return H
 
 def fmap_rhs(problem:FMapProblem) -> np.ndarray:

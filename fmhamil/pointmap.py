@@ -13,6 +13,7 @@ from scipy.spatial import cKDTree
 
 from .errors import ConvergenceError, NonFiniteError, OptionError, ShapeError
 from .basis import as_basis
+from .cache import remember
 from .mesh import TriMesh, adjacency_matrix, takes_mesh
 from .validate import as_count, as_matrix, as_p2p
 
@@ -385,6 +386,11 @@ def icp_refine(C, Bs, Bt, n_iter:int=10, tol:float=1e-3, samples=None, seed:int=
 
 # %% ../nbs/05a_pointmap.ipynb #f7605d74
 _WALK_BLOCK = 4096   # queries walked at once (their candidates' rows are gathered together)
+_GRAPHS: dict = {}   # the last few target meshes' adjacency: a pair's ZoomOuts (and a sweep's pairs) share it
+
+def _csr_arrays(M) -> tuple[np.ndarray, np.ndarray]:
+    M.sort_indices()
+    return M.indptr.astype(np.int64), M.indices.astype(np.int64)
 
 def _graph_csr(graph, n:int) -> tuple[np.ndarray, np.ndarray]:
     "(indptr (n+1,), indices) of the vertex adjacency of `graph`: a TriMesh with n vertices, or an (n, n) sparse matrix."
@@ -393,7 +399,11 @@ def _graph_csr(graph, n:int) -> tuple[np.ndarray, np.ndarray]:
         if graph.n_vertices != n:
             raise ShapeError(f"the graph's mesh has {graph.n_vertices} vertices but there are {n} reference rows "
                              "(target basis functions): pass the target mesh the basis was computed on.")
-        M = adjacency_matrix(graph)
+        def make():
+            arrays = _csr_arrays(adjacency_matrix(graph))
+            for a in arrays: a.setflags(write=False)                  # shared: the walks only read them
+            return arrays
+        return remember(_GRAPHS, graph.key, make, 8)
     elif sp.issparse(graph):
         if graph.shape != (n, n):
             raise ShapeError(f"the graph's adjacency matrix has shape {graph.shape}; it must be ({n}, {n}), one row per reference row.")
@@ -401,8 +411,7 @@ def _graph_csr(graph, n:int) -> tuple[np.ndarray, np.ndarray]:
         M = ((M + M.T) != 0).tocsr()                                   # symmetric: a walk may go either way
     else:
         raise ShapeError(f"graph must be a fmhamil TriMesh or a scipy sparse adjacency matrix, got {type(graph).__name__}.")
-    M.sort_indices()
-    return M.indptr.astype(np.int64), M.indices.astype(np.int64)
+    return _csr_arrays(M)
 
 def _walk(Q:np.ndarray, rows, g:np.ndarray, indptr:np.ndarray, indices:np.ndarray) -> np.ndarray:
     "Greedy descent of each query row of Q (m, d) float32 from g (m,): `rows(j)` gives (Y[j], ‖Y[j]‖²) float32. Returns g, changed in place."

@@ -68,7 +68,7 @@ def _pullback(X:np.ndarray, Y:np.ndarray, w:np.ndarray) -> np.ndarray:
 def regularized_zoomout(C0, problem:FMapProblem, Bs:Basis, Bt:Basis, k_final:int=30, step:int=4, lam:float=1.0,
                         alpha:float=1e-1, w_dcomm:float=1e-1, w_orient:float=1.0, samples:int=1000, seed:int=0,
                         target_samples:int=_SUBSET):
-    "Grow C0 (k × k, or a list of such starts) to k_final × k_final by ZoomOut steps of `step` functions, each step's map the exact minimiser of the fit energy plus ‖C − C_zo‖²·lam²; returns the same form."
+    "Grow C0 (k × k, or a list of such starts) to k_final × k_final by ZoomOut steps to the next multiple of `step` functions (then k_final), each step's map the exact minimiser of the fit energy plus ‖C − C_zo‖²·lam²; returns the same form."
     many = isinstance(C0, (list, tuple))
     starts = [np.asarray(C, float) for C in (C0 if many else [C0])]
     for C in starts:
@@ -89,7 +89,7 @@ def regularized_zoomout(C0, problem:FMapProblem, Bs:Basis, Bt:Basis, k_final:int
         k = C.shape[0]
         while k < k_final:
             T = cols[knn(X[:, :k], Y[:, :k] @ C)]                          # images of the samples
-            k = min(k + step, k_final)
+            k = min((k // step + 1) * step, k_final)                      # starts of any size meet the same sizes
             Cz = _pullback(X[:, :k], Bt.vectors[T, :k], w)
             Q = FMapProblem.from_arrays(np.hstack([problem.A[:k], lam * np.eye(k)]), np.hstack([problem.B[:k], lam * Cz]),
                                         problem.values_s[:k], problem.values_t[:k], D=cut("descr", k), O=cut("orient", k))

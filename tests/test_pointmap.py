@@ -412,6 +412,20 @@ def test_local_nn_on_a_sphere_is_exact():
     assert np.array_equal(local_nn(X, m.vertices, start, adjacency_matrix(m)), knn(X, m.vertices))   # a sparse graph works too
 
 
+def test_graph_of_a_mesh_is_remembered_read_only():
+    "A mesh's adjacency is built once for its walks (a pair's ZoomOuts share it), read-only, and per mesh: a mesh with the same vertex count but other faces gets its own."
+    from fmhamil.pointmap import _graph_csr
+    m = icosphere(2)
+    a = _graph_csr(m, m.n_vertices); b = _graph_csr(m, m.n_vertices)
+    assert a[0] is b[0] and a[1] is b[1]
+    assert not a[0].flags.writeable and not a[1].flags.writeable
+    A = adjacency_matrix(m); A.sort_indices()
+    assert np.array_equal(a[0], A.indptr) and np.array_equal(a[1], A.indices)
+    other = type(m)(m.vertices, m.faces[: m.n_faces // 2])          # same vertices, fewer edges
+    c = _graph_csr(other, other.n_vertices)
+    assert c[1].size < a[1].size
+
+
 def test_local_nn_bad_inputs():
     m = icosphere(2); X = np.zeros((4, 3)); start = np.zeros(4, int)
     with pytest.raises(ShapeError, match="vertices"): local_nn(X, m.vertices[:-1], start, m)

@@ -72,6 +72,19 @@ def test_regularized_zoomout_grows_a_list_of_starts_as_each_alone(pair, bases):
         regularized_zoomout([np.eye(6), np.eye(6)[:4]], prob, Bs, Bt)
 
 
+def test_regularized_zoomout_steps_to_multiples_of_step(pair, bases):
+    "Each step goes to the next multiple of `step`, so a start of 10 functions passes through 12 (and shares the sizes of a start of 8): growing it to 12 and then on to 24 is the same as growing it to 24."
+    Bs, Bt = bases
+    prob = _problem(pair.source, pair.target, Bs, Bt)
+    C0 = np.eye(10)
+    at12 = regularized_zoomout(C0, prob, Bs, Bt, k_final=12, step=4)
+    assert np.array_equal(regularized_zoomout(at12, prob, Bs, Bt, k_final=24, step=4),
+                          regularized_zoomout(C0, prob, Bs, Bt, k_final=24, step=4))
+    at14 = regularized_zoomout(C0, prob, Bs, Bt, k_final=14, step=4)          # 10 -> 12 -> 14 (k_final caps the last step)
+    assert not np.allclose(regularized_zoomout(at14, prob, Bs, Bt, k_final=24, step=4),
+                           regularized_zoomout(C0, prob, Bs, Bt, k_final=24, step=4))
+
+
 def test_distinct_maps_keeps_one_map_per_basin():
     A, B = np.eye(5), np.diag([1.0, -1, 1, -1, 1])
     assert distinct_maps([A, 1.01 * A, B, B + 0.001], 0.05) == [0, 2]
