@@ -22,9 +22,9 @@ from .validate import as_count, as_vertex_array
 from .mesh import TriMesh, inconsistent_edges, takes_mesh
 
 # %% auto #0
-__all__ = ['SOLVERS', 'face_gradient', 'multiplicative_operators', 'orientation_operators', 'FMapProblem', 'fmap_energy',
-           'energy_terms', 'solve_gd', 'solve_rowwise', 'solve_lbfgs', 'fmap_hessian', 'fmap_rhs', 'solve_exact',
-           'check_solver', 'solve_fmap', 'FunctionalMap']
+__all__ = ['EXACT_MAX', 'SOLVERS', 'face_gradient', 'multiplicative_operators', 'orientation_operators', 'FMapProblem',
+           'fmap_energy', 'energy_terms', 'solve_gd', 'solve_rowwise', 'solve_lbfgs', 'fmap_hessian', 'fmap_rhs',
+           'solve_exact', 'check_solver', 'solve_fmap', 'FunctionalMap']
 
 # %% ../nbs/05_fmap.ipynb #440e3633
 @takes_mesh
@@ -436,7 +436,7 @@ def solve_lbfgs(problem:FMapProblem, alpha:float=1e-1, w_dcomm:float=0.0, w_orie
     return C, info
 
 # %% ../nbs/05_fmap.ipynb #ex000002
-_EXACT_MAX = 4096          # unknowns k_t·k_s of solve_exact: H then takes 134 MB
+EXACT_MAX = 4096          # unknowns k_t·k_s of solve_exact: H then takes 134 MB
 
 def fmap_hessian(problem:FMapProblem, alpha:float=1e-1, w_dcomm:float=0.0, w_orient:float=0.0) -> np.ndarray:
     "H (k_t·k_s, k_t·k_s) with E(C) = cᵀHc − 2 vec(BAᵀ)ᵀc + ‖B‖², c = C.ravel() (row-major): the energy's quadratic form."
@@ -470,8 +470,8 @@ def solve_exact(problem:FMapProblem, alpha:float=1e-1, w_dcomm:float=0.0, w_orie
     "(C, info): the exact minimiser of the full energy, H c = vec(BAᵀ) by Cholesky (least squares if H is singular); small problems only."
     alpha, w_dcomm, w_orient = _check_weights(alpha, w_dcomm, w_orient)
     n = problem.k_t * problem.k_s
-    if n > _EXACT_MAX:
-        raise OptionError(f"solver='exact' forms the {n} × {n} Hessian; it takes at most {_EXACT_MAX} unknowns "
+    if n > EXACT_MAX:
+        raise OptionError(f"solver='exact' forms the {n} × {n} Hessian; it takes at most {EXACT_MAX} unknowns "
                           f"(k_t·k_s, here {problem.k_t}·{problem.k_s}): use solver='lbfgs' for this size.")
     t0 = time.perf_counter()
     H, b = fmap_hessian(problem, alpha, w_dcomm, w_orient), fmap_rhs(problem)

@@ -17,7 +17,7 @@ from .basis import Basis
 from .cache import digest, remember
 from .curvature import boundary_vertex_mask, heat_smooth, mean_curvature
 from .errors import OptionError, ShapeError
-from .fmap import FMapProblem, fmap_energy, fmap_hessian, fmap_rhs, solve_lbfgs
+from .fmap import EXACT_MAX, FMapProblem, fmap_energy, fmap_hessian, fmap_rhs, solve_exact, solve_lbfgs
 from .mesh import TriMesh, edge_lengths, edges, takes_mesh, total_area
 from .operators import mass
 from .pointmap import fmap_to_p2p, knn, zoomout
@@ -47,13 +47,16 @@ def sign_starts(problem:FMapProblem, m:int=8, top:int=3, alpha:float=1e-1, w_dco
 # %% ../nbs/05aa_starts.ipynb #st000008
 def descriptor_starts(problem:FMapProblem, ks=(10, 15), alpha:float=1e-1, w_dcomm:float=1e-1, w_orient:float=1e-1,
                       maxiter:int=5000) -> list[np.ndarray]:
-    "The descriptor fits (L-BFGS) of `problem` truncated to each k of `ks` (k × k each)."
+    "The descriptor fits of `problem` truncated to each k of `ks` (k × k each): the energy's exact minimiser (`solve_exact`) up to EXACT_MAX unknowns, L-BFGS beyond."
     out = []
     for k in ks:
         as_count(k, "k of a descriptor start", 1, min(problem.k_s, problem.k_t), " (the problem's size)")
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", RuntimeWarning)      # a start need not converge: the score judges it
-            C, _ = solve_lbfgs(problem.truncate(k, k), alpha, w_dcomm, w_orient, maxiter=maxiter)
+        if k * k <= EXACT_MAX:                                   # small: one Cholesky solve is cheaper than L-BFGS
+            C, _ = solve_exact(problem.truncate(k, k), alpha, w_dcomm, w_orient)
+        else:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", RuntimeWarning)  # a start need not converge: the score judges it
+                C, _ = solve_lbfgs(problem.truncate(k, k), alpha, w_dcomm, w_orient, maxiter=maxiter)
         out.append(C)
     return out
 

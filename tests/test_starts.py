@@ -7,12 +7,12 @@ from fmhamil.basis import lbo_basis
 from fmhamil.data import synthetic_pair
 from fmhamil.descriptor import descriptors
 from fmhamil.errors import OptionError, ShapeError
-from fmhamil.fmap import FMapProblem, fmap_energy
+from fmhamil.fmap import EXACT_MAX, FMapProblem, fmap_energy, solve_lbfgs
 from fmhamil.pointmap import fmap_to_p2p, knn, p2p_to_fmap
 from fmhamil.mesh import TriMesh, boundary_edges, icosphere
 from fmhamil.starts import (CURVATURE_WEIGHT, DISTORTION_WEIGHT, FINAL_DISTORTION_WEIGHT, coverage, curvature_residual, distinct_maps,
                             farthest_samples, final_score, fine_curvature, geodesic_distortion, grow_starts, map_score, multistart,
-                            regularized_zoomout, score_subset, sign_starts, spectral_residual,
+                            descriptor_starts, regularized_zoomout, score_subset, sign_starts, spectral_residual,
                             start_score)
 
 
@@ -45,6 +45,24 @@ def test_sign_starts_are_the_lowest_sign_patterns(self_problem):
     assert np.array_equal(D[0], np.eye(5)) and E[0] < 1e-12   # a shape to itself: the identity, at zero energy
     with pytest.raises(OptionError, match="at most 16"):
         sign_starts(self_problem, m=20)
+
+
+def test_descriptor_starts_are_the_exact_minimisers(pair, bases, monkeypatch):
+    "Small fits are solved exactly: no L-BFGS run reaches a lower energy, and the two agree to its tolerance; a size beyond EXACT_MAX unknowns falls back to L-BFGS."
+    Bs, Bt = bases
+    prob = _problem(pair.source, pair.target, Bs, Bt)
+    w = (0.1, 0.1, 0.1)
+    for k, C in zip((10, 15), descriptor_starts(prob, (10, 15), *w)):
+        Q = prob.truncate(k, k)
+        L, _ = solve_lbfgs(Q, *w, maxiter=5000)
+        assert C.shape == (k, k)
+        assert fmap_energy(C, Q, *w) <= fmap_energy(L, Q, *w) * (1 + 1e-12)
+        assert np.linalg.norm(C - L) < 1e-3 * np.linalg.norm(C)
+    assert 15 * 15 <= EXACT_MAX
+    import fmhamil.starts as st
+    monkeypatch.setattr(st, "EXACT_MAX", 99)                     # 10² unknowns above it: the L-BFGS fit
+    (C,) = st.descriptor_starts(prob, (10,), *w)
+    assert np.array_equal(C, solve_lbfgs(prob.truncate(10, 10), *w, maxiter=5000)[0])
 
 
 def test_regularized_zoomout_keeps_the_exact_map(self_problem, bases):
