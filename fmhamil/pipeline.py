@@ -269,7 +269,7 @@ _SELECT_FACES = 4000      # ... and scored on this many source faces (a fixed ra
 _SELECT_GAP = 1.0         # ... unless their scores differ by less than this: then on every face
 _REFINED_STARTS = 3       # many starts: at most this many at 60 functions are refined to k_final and scored again:
 _DISTINCT = 0.3           # ... those farther than this from every better one (relative Frobenius distance of C) ...
-_REFINE_GAP = 0.03        # ... scoring within this fraction of the best; several are told apart by starts.final_score
+_REFINE_GAP = 0.04        # ... scoring within this fraction of the best; several are told apart by starts.final_score
 
 # %% ../nbs/05b_pipeline.ipynb #6b116bdd
 def _descriptor_pair(o:MatchOptions, arrays, Ds:Basis, Dt:Basis, source:TriMesh, target:TriMesh):
