@@ -382,8 +382,6 @@ def solve_rowwise(problem:FMapProblem, alpha:float=1e-1) -> tuple[np.ndarray, di
                    cond_max=float(np.linalg.cond(M).max()), time=time.perf_counter() - t0)
 
 # %% ../nbs/05_fmap.ipynb #155cce16
-from scipy.optimize import minimize
-
 def _op_hessian_diag(problem:FMapProblem, w_dcomm:float, w_orient:float) -> np.ndarray:
     "(k_t, k_s) half the diagonal of the Hessian of the weighted operator terms."
     h = np.zeros((problem.k_t, problem.k_s))
@@ -424,6 +422,7 @@ def solve_lbfgs(problem:FMapProblem, alpha:float=1e-1, w_dcomm:float=0.0, w_orie
         e, g = _energy(to_C(x.reshape(shape)), problem, alpha, w_dcomm, w_orient, True)
         return e, pull(g).ravel()
     target = gtol * max(np.abs(fun(x0)[1]).max(), np.finfo(float).tiny)
+    from scipy.optimize import minimize        # here: the default pipeline solves exactly, and the import costs about 0.1 s of a cold start
     res = minimize(fun, x0, jac=True, method="L-BFGS-B",
                    options=dict(maxiter=maxiter, gtol=target, ftol=1e-15, maxcor=memory, maxfun=4 * maxiter))
     C = to_C(res.x.reshape(shape))

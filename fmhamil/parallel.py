@@ -11,7 +11,7 @@ import threading
 from concurrent.futures import ThreadPoolExecutor
 
 # %% auto #0
-__all__ = ['n_threads', 'available_memory', 'serial', 'spare_core', 'both']
+__all__ = ['n_threads', 'available_memory', 'serial', 'spare_core', 'each', 'both']
 
 # %% ../nbs/00b_parallel.ipynb #d920f91c
 _inside = threading.local()
@@ -48,12 +48,13 @@ def spare_core() -> bool:
     "True when this thread may put a second core to work on its own step (not inside `both` or `serial()`, and `n_threads()` is 2)."
     return not getattr(_inside, "active", False) and n_threads() >= 2
 
-def both(f, x, y, memory:int=0):
-    "(f(x), f(y)), in two threads (one BLAS thread each) when `n_threads()` allows and twice `memory` (bytes one call needs at its peak) is available; else serially."
-    if not spare_core(): return f(x), f(y)
+def each(f, items, memory:int=0) -> list:
+    "[f(x) for x in items], two at a time in two threads (one BLAS thread each) when `n_threads()` allows, there are two or more items and twice `memory` (bytes one call needs at its peak) is available; else serially."
+    items = list(items)
+    if len(items) < 2 or not spare_core(): return [f(x) for x in items]
     avail = available_memory() if memory else None
     if avail is not None and avail < 2 * memory:    # two peaks at once could swap or fail: one after the other
-        return f(x), f(y)
+        return [f(x) for x in items]
     from threadpoolctl import threadpool_limits
 
     def run(a):
@@ -62,5 +63,9 @@ def both(f, x, y, memory:int=0):
         finally: _inside.active = False
 
     with threadpool_limits(limits=1, user_api="blas"), ThreadPoolExecutor(2) as pool:
-        fx, fy = pool.submit(run, x), pool.submit(run, y)
-        return fx.result(), fy.result()    # an exception in either is raised here, as in a serial call
+        futures = [pool.submit(run, x) for x in items]
+        return [fu.result() for fu in futures]   # in order; the first exception is raised here, as in a serial call
+
+def both(f, x, y, memory:int=0):
+    "(f(x), f(y)): `each` of the two."
+    return tuple(each(f, (x, y), memory))

@@ -23,7 +23,7 @@ from .errors import FmhamilError, NonFiniteError, OptionError, ShapeError
 from .fmap import SOLVERS, FMapProblem, check_solver, solve_fmap
 from .curvature import heat_smooth
 from .mesh import PreparedMesh, TriMesh, normalize_unit_area, prepare_mesh, takes_mesh, vertex_normals
-from .parallel import both
+from .parallel import both, each
 from .pointmap import fmap_to_p2p, icp_refine, p2p_to_fmap, zoomout
 from .registry import BASES, basis_kind, compute_basis
 from .starts import distinct_maps, final_score, grow_starts, map_score, score_subset, start_score
@@ -426,14 +426,17 @@ def _match_prepared(source:TriMesh, target:TriMesh, o:MatchOptions, protocol:str
         cands = [c for c in cands if c[2] >= cands[0][2] - _REFINE_GAP * abs(cands[0][2])][:_REFINED_STARTS]
         # a big source with several candidates: each scored on a subset, the winner converted whole
         v = score_subset(source.n_vertices) if len(cands) > 1 else None
-        done = [(n, C0, *_refine(C0, Bs, Bt, o, target, C0.shape[0], v)) for n, C0, _ in cands]
         t1 = time.perf_counter()
+        done = each(lambda c: (c[0], c[1], *_refine(c[1], Bs, Bt, o, target, c[1].shape[0], v)), cands)   # side by side
+        wall, t1 = time.perf_counter() - t1, time.perf_counter()
         if len(done) > 1:               # a choice to make: distortion and fine-scale curvature weigh in (fmhamil.starts)
-            final = [final_score(C, Bs, Bt, T, source, target, v, outward) for _, _, C, T, _, _ in done]
+            final = each(lambda d: final_score(d[2], Bs, Bt, d[3], source, target, v, outward), done)
         else:
             final = [start_score(C, Bs, Bt, T, v) for _, _, C, T, _, _ in done]
         name, C0, C, T, _, _ = done[int(np.argmax(final))]
-        t_ref, t_conv = sum(d[4] for d in done) + time.perf_counter() - t1, sum(d[5] for d in done)
+        busy = [sum(d[4] for d in done), sum(d[5] for d in done)]      # the candidates' own seconds, split ...
+        share = busy[0] / sum(busy) if sum(busy) > 0 else 1.0          # ... the wall time when they ran side by side
+        t_ref, t_conv = wall * share + time.perf_counter() - t1, wall * (1 - share)
         if v is not None:
             t1 = time.perf_counter()
             T = fmap_to_p2p(C, Bs.truncate(C.shape[1]), Bt.truncate(C.shape[0]))

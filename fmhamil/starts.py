@@ -6,6 +6,7 @@
 from __future__ import annotations
 
 import itertools
+import threading
 import warnings
 
 import numpy as np
@@ -20,6 +21,7 @@ from .errors import OptionError, ShapeError
 from .fmap import EXACT_MAX, FMapProblem, fmap_energy, fmap_hessian, fmap_rhs, solve_exact, solve_lbfgs
 from .mesh import TriMesh, edge_lengths, edges, takes_mesh, total_area
 from .operators import mass
+from .parallel import each
 from .pointmap import fmap_to_p2p, knn, zoomout
 from .validate import as_count, as_p2p, as_vertex_indices
 
@@ -86,9 +88,12 @@ def regularized_zoomout(C0, problem:FMapProblem, Bs:Basis, Bt:Basis, k_final:int
     X, w, Y = Bs.vectors[rows], Bs.mass[rows], Bt.vectors[cols]
     ops = {kind: problem.operators(kind) for kind, wt in (("descr", w_dcomm), ("orient", w_orient)) if wt}
     cut = lambda kind, k: tuple(x[:, :k, :k] for x in ops[kind]) if kind in ops else None
-    factors = {}                                   # size -> Cholesky factor of the step's Hessian, shared by the starts
-    out = []
-    for C in starts:
+    factors, lock = {}, threading.Lock()          # size -> Cholesky factor of the step's Hessian, shared by the starts
+    def factor(k, Q):
+        with lock:                                 # the Hessian does not depend on the start: one factor per size
+            if k not in factors: factors[k] = sla.cho_factor(fmap_hessian(Q, alpha, w_dcomm, w_orient))   # λ² I: positive definite
+            return factors[k]
+    def grow(C):
         k = C.shape[0]
         while k < k_final:
             T = cols[knn(X[:, :k], Y[:, :k] @ C)]                          # images of the samples
@@ -96,9 +101,9 @@ def regularized_zoomout(C0, problem:FMapProblem, Bs:Basis, Bt:Basis, k_final:int
             Cz = _pullback(X[:, :k], Bt.vectors[T, :k], w)
             Q = FMapProblem.from_arrays(np.hstack([problem.A[:k], lam * np.eye(k)]), np.hstack([problem.B[:k], lam * Cz]),
                                         problem.values_s[:k], problem.values_t[:k], D=cut("descr", k), O=cut("orient", k))
-            if k not in factors: factors[k] = sla.cho_factor(fmap_hessian(Q, alpha, w_dcomm, w_orient))   # λ² I: positive definite
-            C = sla.cho_solve(factors[k], fmap_rhs(Q)).reshape(k, k)
-        out.append(C)
+            C = sla.cho_solve(factor(k, Q), fmap_rhs(Q)).reshape(k, k)
+        return C
+    out = each(grow, starts)                      # the starts side by side on two cores (fmhamil.parallel)
     return out if many else out[0]
 
 # %% ../nbs/05aa_starts.ipynb #st000012
@@ -258,14 +263,14 @@ def grow_starts(problem:FMapProblem, Bs:Basis, Bt:Basis, target:TriMesh|None=Non
     grown = regularized_zoomout([C0 for _, C0 in starts], problem, Bs, Bt, k_grow, grow_step, lam, alpha, w_dcomm,
                                 w_orient_grow, grow_samples)
     rep = _basins(grown, merge_tol)                    # starts that met at k_grow are grown on once
-    res = {}
-    for i in sorted(set(rep)):
-        C = grown[i]
+    def select(C):
         if k_select > k_grow:
             C, T, _ = zoomout(C, Bs, Bt, k_select, step=2, samples=select_samples, target_mesh=target, vertices=v)
         else:
             T = fmap_to_p2p(C, Bs.truncate(k_grow), Bt.truncate(k_grow), vertices=v)
-        res[i] = (C, start_score(C, Bs, Bt, T, v))
+        return C, start_score(C, Bs, Bt, T, v)
+    basins = sorted(set(rep))
+    res = dict(zip(basins, each(select, [grown[i] for i in basins])))   # side by side (fmhamil.parallel)
     out = [(name, *res[rep[i]]) for i, (name, _) in enumerate(starts)]
     return sorted(out, key=lambda c: -c[2])          # stable: ties keep the order of the starts
 

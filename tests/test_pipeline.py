@@ -185,6 +185,22 @@ def test_side_by_side_equals_serial(pair, monkeypatch):
     assert np.array_equal(serial.basis_target.vectors, side.basis_target.vectors)
 
 
+def test_side_by_side_starts_and_candidates_equal_serial(data_dir, monkeypatch):
+    # a FAUST_r pair whose default grows several basins and refines two candidates: the starts' ZoomOuts and the
+    # candidates run two at a time (fmhamil.parallel.each); the same map, scores and choice as one after the other
+    from threadpoolctl import threadpool_limits
+    from fmhamil.mesh import load_mesh
+    S, T = (load_mesh(data_dir / "faust_r" / f"tr_reg_0{i}.off") for i in (41, 67))
+    with threadpool_limits(limits=1, user_api="blas"):
+        monkeypatch.setenv("FMHAMIL_THREADS", "1")
+        serial = match(S, T, cache=False)
+        monkeypatch.setenv("FMHAMIL_THREADS", "2")
+        side = match(S, T, cache=False)
+    assert len(serial.info["final_scores"]) >= 2
+    assert np.array_equal(serial.p2p, side.p2p) and np.array_equal(serial.C, side.C)
+    assert serial.info["start_scores"] == side.info["start_scores"] and serial.info["final_scores"] == side.info["final_scores"]
+
+
 def test_zoomout_starts_from_the_leading_block(pair, fit_result):
     "start='fit': k_start picks the leading block of the fitted map that ZoomOut grows; any k_start >= k means the whole map."
     from fmhamil.pointmap import zoomout
