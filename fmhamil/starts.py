@@ -255,10 +255,12 @@ def grow_starts(problem:FMapProblem, Bs:Basis, Bt:Basis, target:TriMesh|None=Non
     "Every start, grown to k_select and scored: [(name, C (k_select, k_select), score)], best first; starts within `merge_tol` of an earlier one at k_grow share its result; `target` lets ZoomOut's sampled steps walk its edges; scores use the images of `score_subset(n, score_vertices)`."
     k_select = min(k_select, Bs.k, Bt.k)
     k_grow = min(k_grow, k_select, problem.k_s, problem.k_t)
-    starts = [(f"sign{sign_m}.{r}", D) for r, D in
-              enumerate(sign_starts(problem, min(sign_m, k_grow), sign_top, alpha, w_dcomm, w_orient_grow))]
     ks = [k for k in fit_ks if k <= k_grow]
-    starts += [(f"fit{k}", C) for k, C in zip(ks, descriptor_starts(problem, ks, alpha, w_dcomm, w_orient, maxiter))]
+    from threadpoolctl import threadpool_limits
+    with threadpool_limits(limits=1, user_api="blas"):   # products of 8-15 functions: a second BLAS thread only waits
+        starts = [(f"sign{sign_m}.{r}", D) for r, D in
+                  enumerate(sign_starts(problem, min(sign_m, k_grow), sign_top, alpha, w_dcomm, w_orient_grow))]
+        starts += [(f"fit{k}", C) for k, C in zip(ks, descriptor_starts(problem, ks, alpha, w_dcomm, w_orient, maxiter))]
     v = score_subset(Bs.n, score_vertices)
     grown = regularized_zoomout([C0 for _, C0 in starts], problem, Bs, Bt, k_grow, grow_step, lam, alpha, w_dcomm,
                                 w_orient_grow, grow_samples)
