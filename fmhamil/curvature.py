@@ -9,8 +9,7 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.linalg import splu
 
-from .errors import OptionError
-from .validate import as_vertex_array
+from .validate import as_time, as_vertex_array
 from .mesh import TriMesh, edge_key, takes_mesh, vertex_normals
 from .operators import require_positive_mass, mass, stiffness
 
@@ -63,10 +62,7 @@ def mean_curvature(mesh:TriMesh, kind:str="mixed") -> np.ndarray:
 def heat_smooth(mesh:TriMesh, f, t:float, kind:str="barycentric") -> np.ndarray:
     "f (n,) or (n, d) diffused for time `t` (unit-area units) by one backward-Euler step (A + t·area·W) u = A f."
     f = as_vertex_array(f, mesh.n_vertices, "f")
-    try: t = float(t)
-    except (TypeError, ValueError): raise OptionError(f"t must be a number >= 0, got {t!r}.") from None
-    if not (np.isfinite(t) and t >= 0):
-        raise OptionError(f"t must be finite and >= 0 (a diffusion time on the unit-area mesh, e.g. 1e-3), got {t}.")
+    t = as_time(t)
     if t == 0: return f.copy()
     a = require_positive_mass(mass(mesh, kind), f"{kind} area")
     lhs = (sp.diags(a) + (t * a.sum()) * stiffness(mesh)).tocsc()

@@ -23,7 +23,7 @@ from .mesh import TriMesh, edge_lengths, edges, takes_mesh, total_area
 from .operators import mass
 from .parallel import each
 from .pointmap import fmap_to_p2p, knn, zoomout
-from .validate import as_count, as_p2p, as_vertex_indices
+from .validate import as_count, as_p2p, as_time, as_vertex_indices
 
 # %% auto #0
 __all__ = ['DISTORTION_SAMPLES', 'DISTORTION_WEIGHT', 'CURVATURE_TIME', 'FINAL_DISTORTION_WEIGHT', 'CURVATURE_WEIGHT',
@@ -190,6 +190,7 @@ _CURVATURES: dict = {}         # each shape's smoothed curvature and weights, fo
 @takes_mesh
 def fine_curvature(mesh:TriMesh, t:float=CURVATURE_TIME) -> tuple[np.ndarray, np.ndarray]:
     "(h (n,), w (n,)): the mean curvature of the unit-area shape, clipped to its 1–99 % quantiles (inner vertices) and heat-smoothed for time `t` (unit-area units), and the vertex areas as weights, 0 on the boundary (H is not defined there)."
+    t = as_time(t)                                                 # a float: the memo's key
     def make():
         inner = ~boundary_vertex_mask(mesh)
         H = mean_curvature(mesh)
@@ -199,7 +200,7 @@ def fine_curvature(mesh:TriMesh, t:float=CURVATURE_TIME) -> tuple[np.ndarray, np
         w = mass(mesh) * inner
         w.setflags(write=False)
         return h, w
-    return remember(_CURVATURES, (mesh.key, t), make, 8)          # heat_smooth checks t
+    return remember(_CURVATURES, (mesh.key, t), make, 8)
 
 def _weighted_var(h:np.ndarray, w:np.ndarray) -> float:
     W = w.sum()

@@ -10,7 +10,7 @@ import numpy as np
 from .errors import NonFiniteError, OptionError, ShapeError
 
 # %% auto #0
-__all__ = ['as_vertex_array', 'as_matrix', 'as_count', 'as_vertex_indices', 'as_p2p', 'as_errors']
+__all__ = ['as_vertex_array', 'as_matrix', 'as_count', 'as_time', 'as_vertex_indices', 'as_p2p', 'as_errors']
 
 # %% ../nbs/00_validate.ipynb #6764134f
 def as_vertex_array(x, n:int, name:str="array", ndim:int|None=None, finite:bool=True) -> np.ndarray:
@@ -49,6 +49,15 @@ def as_count(v, name:str, low:int=1, high:int|None=None, hint:str="", error=Opti
         span = f"in {low}..{high}" if high is not None else "a positive integer" if low == 1 else f"an integer >= {low}"
         raise error(f"{name} must be {'an integer ' if high is not None else ''}{span}{hint}, got {v!r}.")
     return int(v)
+
+# %% ../nbs/00_validate.ipynb #va0time2
+def as_time(t, name:str="t") -> float:
+    "`t` as a finite float >= 0 (a diffusion time on the unit-area shape); otherwise OptionError saying so."
+    try: v = float(t)
+    except (TypeError, ValueError): raise OptionError(f"{name} must be a number >= 0, got {t!r}.") from None
+    if not (np.isfinite(v) and v >= 0):
+        raise OptionError(f"{name} must be finite and >= 0 (a diffusion time on the unit-area mesh, e.g. 1e-3), got {v}.")
+    return v
 
 # %% ../nbs/00_validate.ipynb #4451b0c9
 def _index_array(x, name:str) -> np.ndarray:
