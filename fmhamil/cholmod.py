@@ -12,7 +12,7 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as sla
 
 from .errors import ConvergenceError
-from .parallel import spare_core
+from .parallel import one_blas_thread, spare_core
 
 # %% auto #0
 __all__ = ['quiet_c_output', 'split_limits', 'spd_solver']
@@ -162,8 +162,7 @@ def _solver_pool():
 def split_limits(solve):
     "A context for work between calls of `solve`: one BLAS thread while `solve` splits its blocks over two threads (idle BLAS threads would spin on the core the second half needs); otherwise no change."
     if isinstance(getattr(solve, "__self__", None), _CholmodFactor) and spare_core():
-        from threadpoolctl import threadpool_limits
-        return threadpool_limits(limits=1, user_api="blas")
+        return one_blas_thread()
     return contextlib.nullcontext()
 
 # %% ../nbs/03_cholmod.ipynb #2c6e4b18

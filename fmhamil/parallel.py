@@ -11,7 +11,7 @@ import threading
 from concurrent.futures import ThreadPoolExecutor
 
 # %% auto #0
-__all__ = ['n_threads', 'available_memory', 'serial', 'spare_core', 'each', 'both']
+__all__ = ['n_threads', 'available_memory', 'serial', 'spare_core', 'one_blas_thread', 'each', 'both']
 
 # %% ../nbs/00b_parallel.ipynb #d920f91c
 _inside = threading.local()
@@ -48,6 +48,11 @@ def spare_core() -> bool:
     "True when this thread may put a second core to work on its own step (not inside `both` or `serial()`, and `n_threads()` is 2)."
     return not getattr(_inside, "active", False) and n_threads() >= 2
 
+def one_blas_thread():
+    "A context in which BLAS runs one thread (threadpoolctl): for small products, where a second thread only spins, and around work that already fills both cores."
+    from threadpoolctl import threadpool_limits     # on first use, as the package's other optional helpers
+    return threadpool_limits(limits=1, user_api="blas")
+
 def each(f, items, memory:int=0) -> list:
     "[f(x) for x in items], two at a time in two threads (one BLAS thread each) when `n_threads()` allows, there are two or more items and twice `memory` (bytes one call needs at its peak) is available; else serially."
     items = list(items)
@@ -55,14 +60,12 @@ def each(f, items, memory:int=0) -> list:
     avail = available_memory() if memory else None
     if avail is not None and avail < 2 * memory:    # two peaks at once could swap or fail: one after the other
         return [f(x) for x in items]
-    from threadpoolctl import threadpool_limits
-
     def run(a):
         _inside.active = True          # calls from inside f run serially
         try: return f(a)
         finally: _inside.active = False
 
-    with threadpool_limits(limits=1, user_api="blas"), ThreadPoolExecutor(2) as pool:
+    with one_blas_thread(), ThreadPoolExecutor(2) as pool:
         futures = [pool.submit(run, x) for x in items]
         return [fu.result() for fu in futures]   # in order; the first exception is raised here, as in a serial call
 

@@ -15,6 +15,7 @@ from .errors import ConvergenceError, NonFiniteError, OptionError, ShapeError
 from .basis import as_basis
 from .cache import remember
 from .mesh import TriMesh, adjacency_matrix, takes_mesh
+from .parallel import one_blas_thread
 from .validate import as_count, as_matrix, as_p2p
 
 # %% auto #0
@@ -479,9 +480,8 @@ def zoomout(init, Bs, Bt, k_final:int, step:int=1, k_init:int|None=None, samples
     sizes, changed, T_prev = [], [], None
     if graph is not None and S.src is not None:
         # every target vertex at every step: an exact search at the start, then walks along the target's edges
-        from threadpoolctl import threadpool_limits
         T = S.to_p2p(C, space, method, all_targets=True)
-        with threadpool_limits(limits=1, user_api="blas"):      # small products: one BLAS thread is faster (measured)
+        with one_blas_thread():      # small products: one BLAS thread is faster (measured)
             while k_s < k_final or k_t < k_final:
                 k_s, k_t = min(k_s + step, k_final), min(k_t + step, k_final)
                 C = S.to_fmap(T, k_s, k_t, all_targets=True)

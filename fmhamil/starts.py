@@ -21,7 +21,7 @@ from .errors import OptionError, ShapeError
 from .fmap import EXACT_MAX, FMapProblem, fmap_energy, fmap_hessian, fmap_rhs, solve_exact, solve_lbfgs
 from .mesh import TriMesh, edge_lengths, edges, takes_mesh, total_area
 from .operators import mass
-from .parallel import each
+from .parallel import each, one_blas_thread
 from .pointmap import fmap_to_p2p, knn, zoomout
 from .validate import as_count, as_p2p, as_time, as_vertex_indices
 
@@ -257,8 +257,7 @@ def grow_starts(problem:FMapProblem, Bs:Basis, Bt:Basis, target:TriMesh|None=Non
     k_select = min(k_select, Bs.k, Bt.k)
     k_grow = min(k_grow, k_select, problem.k_s, problem.k_t)
     ks = [k for k in fit_ks if k <= k_grow]
-    from threadpoolctl import threadpool_limits
-    with threadpool_limits(limits=1, user_api="blas"):   # products of 8-15 functions: a second BLAS thread only waits
+    with one_blas_thread():                      # products of 8-15 functions: a second BLAS thread only waits
         starts = [(f"sign{sign_m}.{r}", D) for r, D in
                   enumerate(sign_starts(problem, min(sign_m, k_grow), sign_top, alpha, w_dcomm, w_orient_grow))]
         starts += [(f"fit{k}", C) for k, C in zip(ks, descriptor_starts(problem, ks, alpha, w_dcomm, w_orient, maxiter))]
