@@ -26,13 +26,14 @@ from .pointmap import fmap_to_p2p, knn, zoomout
 from .validate import as_count, as_p2p, as_time, as_vertex_indices
 
 # %% auto #0
-__all__ = ['DISTORTION_SAMPLES', 'DISTORTION_WEIGHT', 'CURVATURE_TIME', 'FINAL_DISTORTION_WEIGHT', 'CURVATURE_WEIGHT',
-           'sign_starts', 'descriptor_starts', 'regularized_zoomout', 'coverage', 'spectral_residual', 'start_score',
-           'farthest_samples', 'geodesic_distortion', 'map_score', 'fine_curvature', 'curvature_residual',
-           'final_score', 'distinct_maps', 'score_subset', 'grow_starts', 'multistart']
+__all__ = ['SIGN_STARTS', 'DISTORTION_SAMPLES', 'DISTORTION_WEIGHT', 'CURVATURE_TIME', 'FINAL_DISTORTION_WEIGHT',
+           'CURVATURE_WEIGHT', 'sign_starts', 'descriptor_starts', 'regularized_zoomout', 'coverage',
+           'spectral_residual', 'start_score', 'farthest_samples', 'geodesic_distortion', 'map_score', 'fine_curvature',
+           'curvature_residual', 'final_score', 'distinct_maps', 'score_subset', 'grow_starts', 'multistart']
 
 # %% ../nbs/05aa_starts.ipynb #st000006
 _MAX_SIGN_FUNCTIONS = 16      # 2**15 patterns: beyond this the exhaustive search is not cheap any more
+SIGN_STARTS = ((8, 4), (6, 4))  # grow_starts' sign starts: (functions, how many): the 4 best patterns of 8 and of 6
 
 def sign_starts(problem:FMapProblem, m:int=8, top:int=3, alpha:float=1e-1, w_dcomm:float=1e-1,
                 w_orient:float=1.0) -> list[np.ndarray]:
@@ -248,18 +249,25 @@ def score_subset(n:int, score_vertices:int=_SUBSET) -> np.ndarray|None:
     n, m = as_count(n, "n"), as_count(score_vertices, "score_vertices")
     return None if n <= m else np.sort(np.random.default_rng(0).choice(n, m, replace=False))
 
+def _sign_sizes(signs, k_grow:int) -> list[tuple[int, int]]:
+    "The (m, top) pairs of `signs`, checked, each m at most k_grow."
+    try: pairs = [(m, top) for m, top in signs]
+    except (TypeError, ValueError):
+        raise OptionError(f"signs must be (functions, how many) pairs such as {SIGN_STARTS}, got {signs!r}.") from None
+    return [(min(m, k_grow) if isinstance(m, (int, np.integer)) else m, top) for m, top in pairs]   # sign_starts checks them
+
 @takes_mesh
 def grow_starts(problem:FMapProblem, Bs:Basis, Bt:Basis, target:TriMesh|None=None, *, alpha:float=1e-1, w_dcomm:float=1e-1,
-                w_orient:float=1e-1, w_orient_grow:float=1.0, sign_m:int=8, sign_top:int=4, fit_ks=(10, 15),
+                w_orient:float=1e-1, w_orient_grow:float=1.0, signs=SIGN_STARTS, fit_ks=(10, 15),
                 k_grow:int=30, grow_step:int=4, lam:float=1.0, grow_samples:int=1000, merge_tol:float=0.05,
                 k_select:int=60, select_samples:int=1000, score_vertices:int=_SUBSET, maxiter:int=5000) -> list[tuple[str, np.ndarray, float]]:
-    "Every start, grown to k_select and scored: [(name, C (k_select, k_select), score)], best first; starts within `merge_tol` of an earlier one at k_grow share its result; `target` lets ZoomOut's sampled steps walk its edges; scores use the images of `score_subset(n, score_vertices)`."
+    "Every start, grown to k_select and scored: [(name, C (k_select, k_select), score)], best first; `signs`: (functions m, how many) of each size of sign starts; starts within `merge_tol` of an earlier one at k_grow share its result; `target` lets ZoomOut's sampled steps walk its edges; scores use the images of `score_subset(n, score_vertices)`."
     k_select = min(k_select, Bs.k, Bt.k)
     k_grow = min(k_grow, k_select, problem.k_s, problem.k_t)
     ks = [k for k in fit_ks if k <= k_grow]
     with one_blas_thread():                      # products of 8-15 functions: a second BLAS thread only waits
-        starts = [(f"sign{sign_m}.{r}", D) for r, D in
-                  enumerate(sign_starts(problem, min(sign_m, k_grow), sign_top, alpha, w_dcomm, w_orient_grow))]
+        starts = [(f"sign{m}.{r}", D) for m, top in _sign_sizes(signs, k_grow) for r, D in
+                  enumerate(sign_starts(problem, m, top, alpha, w_dcomm, w_orient_grow))]
         starts += [(f"fit{k}", C) for k, C in zip(ks, descriptor_starts(problem, ks, alpha, w_dcomm, w_orient, maxiter))]
     v = score_subset(Bs.n, score_vertices)
     grown = regularized_zoomout([C0 for _, C0 in starts], problem, Bs, Bt, k_grow, grow_step, lam, alpha, w_dcomm,

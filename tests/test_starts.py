@@ -112,16 +112,16 @@ def test_distinct_maps_keeps_one_map_per_basin():
 
 
 def test_grow_starts_merges_starts_that_meet(pair, bases):
-    "Starts that meet after the regularised ZoomOut share one result (same map, same score); all six are listed; the best basin is kept."
+    "Starts that meet after the regularised ZoomOut share one result (same map, same score); all ten are listed; the best basin is kept."
     Bs, Bt = bases
     prob = _problem(pair.source, pair.target, Bs, Bt)
     ranked = grow_starts(prob, Bs, Bt, pair.target)
     alone = grow_starts(prob, Bs, Bt, pair.target, merge_tol=0.0)      # nothing merged: every start grown on its own
-    assert len(ranked) == len(alone) == 6 and {n for n, _, _ in ranked} == {n for n, _, _ in alone}
+    assert len(ranked) == len(alone) == 10 and {n for n, _, _ in ranked} == {n for n, _, _ in alone}
     groups = {}
     for n, C, s in ranked: groups.setdefault(id(C), set()).add(s)
-    assert len(groups) < 6 and all(len(g) == 1 for g in groups.values())   # this symmetric pair has starts that meet
-    assert len({id(C) for _, C, _ in alone}) == 6
+    assert len(groups) < 10 and all(len(g) == 1 for g in groups.values())   # this symmetric pair has starts that meet
+    assert len({id(C) for _, C, _ in alone}) == 10
     assert ranked[0][2] == pytest.approx(alone[0][2], abs=1e-3)
 
 
@@ -147,10 +147,10 @@ def test_coverage_and_residual(pair, bases):
 def test_grow_starts_ranks_and_multistart_takes_the_first(pair, bases):
     Bs, Bt = bases
     prob = _problem(pair.source, pair.target, Bs, Bt)
-    ranked = grow_starts(prob, Bs, Bt, pair.target, sign_top=2, fit_ks=(10,))
-    assert [n for n, _, _ in ranked] and {n for n, _, _ in ranked} == {"sign8.0", "sign8.1", "fit10"}
+    ranked = grow_starts(prob, Bs, Bt, pair.target, signs=((8, 2), (6, 1)), fit_ks=(10,))
+    assert [n for n, _, _ in ranked] and {n for n, _, _ in ranked} == {"sign8.0", "sign8.1", "sign6.0", "fit10"}
     assert [s for _, _, s in ranked] == sorted((s for _, _, s in ranked), reverse=True)
-    C, info = multistart(prob, Bs, Bt, pair.target, sign_top=2, fit_ks=(10,))
+    C, info = multistart(prob, Bs, Bt, pair.target, signs=((8, 2), (6, 1)), fit_ks=(10,))
     assert np.array_equal(C, ranked[0][1]) and info["chosen"] == ranked[0][0]
 
 
@@ -160,7 +160,7 @@ def test_multistart_picks_its_best_candidate_and_is_accurate(pair, bases):
     C, info = multistart(prob, Bs, Bt, pair.target)
     assert C.shape == (60, 60)
     s = info["start_scores"]
-    assert set(s) == {"sign8.0", "sign8.1", "sign8.2", "sign8.3", "fit10", "fit15"} and s[info["chosen"]] == max(s.values())
+    assert set(s) == {"sign8.0", "sign8.1", "sign8.2", "sign8.3", "sign6.0", "sign6.1", "sign6.2", "sign6.3", "fit10", "fit15"} and s[info["chosen"]] == max(s.values())
     T = fmap_to_p2p(C, Bs.truncate(60), Bt.truncate(60))
     assert start_score(C, Bs, Bt, T) == pytest.approx(max(s.values()), abs=0.02)
     e = fmhamil.geodesic_error(pair.target, T, pair.gt)
@@ -295,3 +295,19 @@ def test_final_score_weighs_distortion_and_curvature(pair, bases):
     assert final_score(C, Bs, Bt, pair.gt, pair.source, pair.target) == pytest.approx(want, rel=1e-12)
     folded, _ = _folded(pair)
     assert final_score(C, Bs, Bt, pair.gt, pair.source, pair.target) > final_score(p2p_to_fmap(folded, Bs, Bt), Bs, Bt, folded, pair.source, pair.target) + 0.05
+
+
+def test_six_function_sign_starts_find_the_map_past_a_near_double_eigenvalue(data_dir, monkeypatch):
+    """FAUST registrations 000 -> 057: their 7th and 8th eigenvalues differ by 2-4 %, so the two functions mix by a
+    rotation and no sign pattern of the first eight is right: with those starts only the map is wrong (measured 1 %
+    within 0.1); with the default's six-function starts too it is right (measured 98.5 %, a six-function start)."""
+    import functools
+    import fmhamil.pipeline as pl
+    from fmhamil.mesh import load_mesh
+    S, T = (load_mesh(data_dir / "faust" / f"tr_reg_{i}.off") for i in ("000", "057"))
+    Bs, Bt = lbo_basis(S, 150, cache=False), lbo_basis(T, 150, cache=False)
+    within = lambda r: np.mean(np.asarray(fmhamil.geodesic_error(T, r.p2p, np.arange(T.n_vertices))) < 0.1)
+    r = fmhamil.match(S, T, basis_source=Bs, basis_target=Bt, cache=False)
+    assert r.info["chosen"].startswith("sign6") and within(r) >= 0.95
+    monkeypatch.setattr(pl, "grow_starts", functools.partial(grow_starts, signs=((8, 4),)))
+    assert within(fmhamil.match(S, T, basis_source=Bs, basis_target=Bt, cache=False)) < 0.5
