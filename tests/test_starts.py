@@ -298,7 +298,7 @@ def test_final_score_weighs_distortion_and_curvature(pair, bases):
 
 
 def test_six_function_sign_starts_find_the_map_past_a_near_double_eigenvalue(data_dir, monkeypatch):
-    """FAUST registrations 000 -> 057: their 7th and 8th eigenvalues differ by 2-4 %, so the two functions mix by a
+    """FAUST registrations 000 -> 057: the eigenvalues of their 7th and 8th eigenfunctions differ by 0.8 and 3.1 %, so the two mix by a
     rotation and no sign pattern of the first eight is right: with those starts only the map is wrong (measured 1 %
     within 0.1); with the default's six-function starts too it is right (measured 98.5 %, a six-function start)."""
     import functools
