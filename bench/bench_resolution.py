@@ -32,8 +32,10 @@ def decimate(V, F, n_vertices):
     return m.vertex_matrix(), m.face_matrix()
 
 
-def rows(path):
-    return np.loadtxt(Path(path).with_suffix(".vts"), dtype=np.int64) - 1
+def rows(path, n):
+    "The 0-based vertex of each row of the `.vts` file `path` (or the one beside the mesh file `path`) of a mesh of n vertices, read and checked by fmhamil."
+    from fmhamil.data import read_indices
+    return read_indices(Path(path).with_suffix(".vts"), n)[0]
 
 
 def main(argv=None) -> int:
@@ -52,9 +54,9 @@ def main(argv=None) -> int:
     data = find_data_dir(required=True)
     jobs = []                                      # (name, source file, source rows, target (V, F), target rows, label)
     if a.collection == "cross":
-        sid = np.loadtxt(data / "faust_r" / "sampleID.vts", dtype=np.int64) - 1
-        tuning = {"000", "007", "030"}                  # the registrations' tuning split (bench_starts.py)
-        regs = [g for g in sorted((data / "faust").glob("tr_reg_*.off")) if (g.stem[7:] in tuning) == (a.split == "tuning")]
+        from bench_starts import REG_TUNING              # the registrations' tuning split
+        regs = [g for g in sorted((data / "faust").glob("tr_reg_*.off")) if (g.stem[7:] in REG_TUNING) == (a.split == "tuning")]
+        sid = rows(data / "faust_r" / "sampleID.vts", fm.load_mesh(regs[0]).n_vertices)   # rows of the template's vertices
         shapes = sorted({Path(q) for p in benchmark_pairs(data / "faust_r", a.split, None, 0, None) for q in (p.source, p.target)})
         per = max(1, a.pairs // (2 * len(regs)))
         step = max(1, len(shapes) // per)
@@ -62,18 +64,19 @@ def main(argv=None) -> int:
             G = fm.load_mesh(g)
             for r in shapes[step // 2::step][:per]:                 # spread over the split's subjects
                 R = fm.load_mesh(r)
-                jobs.append((f"{g.stem}(reg)->{r.stem}", g, sid, (R.vertices, R.faces), rows(r), "reg->r"))
-                jobs.append((f"{r.stem}->{g.stem}(reg)", r, rows(r), (G.vertices, G.faces), sid, "r->reg"))
+                jobs.append((f"{g.stem}(reg)->{r.stem}", g, sid, (R.vertices, R.faces), rows(r, R.n_vertices), "reg->r"))
+                jobs.append((f"{r.stem}->{g.stem}(reg)", r, rows(r, R.n_vertices), (G.vertices, G.faces), sid, "r->reg"))
     else:
         for p in benchmark_pairs(data / a.collection, a.split, a.pairs, 0, 0.5 if a.collection == "faust_r" else None):
-            T = fm.load_mesh(p.target)
+            S, T = fm.load_mesh(p.source), fm.load_mesh(p.target)
+            rs, rt = rows(p.source, S.n_vertices), rows(p.target, T.n_vertices)
             for t in a.targets.split(","):
                 if t == "none":
-                    jobs.append((p.name, p.source, rows(p.source), (T.vertices, T.faces), rows(p.target), "as given"))
+                    jobs.append((p.name, p.source, rs, (T.vertices, T.faces), rt, "as given"))
                     continue
                 V, F = decimate(T.vertices, T.faces, int(t))
-                gt = cKDTree(V).query(T.vertices[rows(p.target)])[1]
-                jobs.append((f"{p.name}@{t}", p.source, rows(p.source), (V, F), gt, f"target {t}"))
+                gt = cKDTree(V).query(T.vertices[rt])[1]
+                jobs.append((f"{p.name}@{t}", p.source, rs, (V, F), gt, f"target {t}"))
     out = open(a.out, "a") if a.out else None
     res: dict = {}
     for name, src, rs, tgt, rt, label in jobs:

@@ -33,6 +33,9 @@ from fmhamil.evaluation import geodesic_error
 from fmhamil.mesh import find_data_dir, load_mesh, prepare_mesh
 
 
+REG_TUNING = {"000", "007", "030"}     # the FAUST registrations' tuning shapes (the rest: report)
+
+
 def pair_list(data, coll, split, n):
     if coll == "reg":
         return [(data / "tosca" / "wolf0.off", data / "tosca" / "wolf2.off", "identity"),
@@ -43,8 +46,7 @@ def pair_list(data, coll, split, n):
         if split == "tuning":
             return [(f(a), f(b), "identity") for a, b in (("000", "030"), ("030", "000"), ("007", "030"), ("030", "007"))]
         names = sorted(p.stem[7:] for p in (data / "faust").glob("tr_reg_*.off"))
-        tuning = {"000", "007", "030"}
-        names = [a for a in names if (a not in tuning) == (split == "report")] if split in ("tuning", "report") else names
+        names = [a for a in names if (a not in REG_TUNING) == (split == "report")] if split in ("tuning", "report") else names
         return [(f(a), f(b), "identity") for a in names for b in names if int(a) // 10 != int(b) // 10]
     inter = None if coll == "tosca_r" else 0.5
     return [(p.source, p.target, p.gt) for p in benchmark_pairs(data / coll, split, n, 0, inter)]

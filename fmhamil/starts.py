@@ -250,11 +250,10 @@ def score_subset(n:int, score_vertices:int=_SUBSET) -> np.ndarray|None:
     return None if n <= m else np.sort(np.random.default_rng(0).choice(n, m, replace=False))
 
 def _sign_sizes(signs, k_grow:int) -> list[tuple[int, int]]:
-    "The (m, top) pairs of `signs`, checked, each m at most k_grow."
-    try: pairs = [(m, top) for m, top in signs]
+    "The (m, top) pairs of `signs`, each m at most k_grow (`sign_starts` checks the rest)."
+    try: return [(min(as_count(m, "functions of a sign start"), k_grow), top) for m, top in signs]
     except (TypeError, ValueError):
         raise OptionError(f"signs must be (functions, how many) pairs such as {SIGN_STARTS}, got {signs!r}.") from None
-    return [(min(m, k_grow) if isinstance(m, (int, np.integer)) else m, top) for m, top in pairs]   # sign_starts checks them
 
 @takes_mesh
 def grow_starts(problem:FMapProblem, Bs:Basis, Bt:Basis, target:TriMesh|None=None, *, alpha:float=1e-1, w_dcomm:float=1e-1,
