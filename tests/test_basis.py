@@ -228,24 +228,27 @@ def test_cholmod_warnings_dropped_other_output_kept():
     # to the same process-wide descriptors meanwhile (fmhamil.parallel.both runs two shapes at once) comes through
     import subprocess, sys, textwrap
     code = textwrap.dedent("""
-        import threading, time, scipy.sparse as sp
+        import sys, threading, time, scipy.sparse as sp
         from fmhamil.cholmod import quiet_c_output, spd_solver
         from fmhamil.errors import ConvergenceError
+        def say(line):                               # one write a line: print's separate writes interleave between threads
+            sys.stdout.write(line + "\\n"); sys.stdout.flush()
         def other():
-            for i in range(5): print(f"other thread line {i}", flush=True); time.sleep(0.01)
+            for i in range(5): say(f"other thread line {i}"); time.sleep(0.01)
         t = threading.Thread(target=other)
         with quiet_c_output():                       # nested windows in one thread do not deadlock
             t.start()
             try: spd_solver(sp.diags([1.0, -1.0, 2.0]))
-            except ConvergenceError as e: print("ours:", e, flush=True)
+            except ConvergenceError as e: say(f"ours: {e}".replace("\\n", " "))
             t.join()
-        print("after", flush=True)
+        say("after")
     """)
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert r.returncode == 0, r.stderr
     assert "CHOLMOD" not in r.stdout + r.stderr
-    assert all(f"other thread line {i}" in r.stdout for i in range(5))
-    assert "ours: the shifted operator is not positive definite" in r.stdout and r.stdout.rstrip().endswith("after")
+    lines = r.stdout.splitlines()                    # every line whole, in whatever order the threads wrote them
+    assert all(f"other thread line {i}" in lines for i in range(5))
+    assert any(l.startswith("ours: the shifted operator is not positive definite") for l in lines) and lines[-1] == "after"
 
 
 def test_cholmod_split_solves_equal_one_thread_and_cholespy():
