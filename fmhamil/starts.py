@@ -250,10 +250,15 @@ def score_subset(n:int, score_vertices:int=_SUBSET) -> np.ndarray|None:
     return None if n <= m else np.sort(np.random.default_rng(0).choice(n, m, replace=False))
 
 def _sign_sizes(signs, k_grow:int) -> list[tuple[int, int]]:
-    "The (m, top) pairs of `signs`, each m at most k_grow (`sign_starts` checks the rest)."
-    try: return [(min(as_count(m, "functions of a sign start"), k_grow), top) for m, top in signs]
+    "The (m, top) pairs of `signs`, each m at most k_grow and each size once (the most patterns asked for it: start names are unique); `sign_starts` checks the rest."
+    sizes = {}
+    try:
+        for m, top in signs:
+            m = min(as_count(m, "functions of a sign start"), k_grow)
+            sizes[m] = max(sizes.get(m, top), top)
     except (TypeError, ValueError):
         raise OptionError(f"signs must be (functions, how many) pairs such as {SIGN_STARTS}, got {signs!r}.") from None
+    return list(sizes.items())
 
 @takes_mesh
 def grow_starts(problem:FMapProblem, Bs:Basis, Bt:Basis, target:TriMesh|None=None, *, alpha:float=1e-1, w_dcomm:float=1e-1,
