@@ -19,15 +19,12 @@ from pathlib import Path
 import numpy as np
 
 import fmhamil
-from fmhamil.basis import lbo_basis
-from fmhamil.data import read_ground_truth
-from fmhamil.descriptor import descriptors
 from fmhamil.evaluation import geodesic_error
-from fmhamil.mesh import find_data_dir, load_mesh, prepare_mesh
+from fmhamil.mesh import find_data_dir
 from fmhamil.pipeline import MatchOptions
 from fmhamil.pointmap import fmap_to_p2p, zoomout
 
-from bench_starts import pair_list
+from bench_starts import load_pair, pair_list
 
 BLOCKS = (30, 60, 100)
 
@@ -58,11 +55,7 @@ def main():
         if name in done: continue
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
-            S, T = load_mesh(s), load_mesh(t)
-            Ps, Pt = prepare_mesh(S), prepare_mesh(T)
-            Ls, Lt = (lbo_basis(P.mesh, 200, cache=a.cache).truncate(kf) for P in (Ps, Pt))
-            F = tuple(descriptors(L, o.descriptors, o.n_descr, n_keep=o.n_keep) for L in (Ls, Lt))
-            G = read_ground_truth(gt if isinstance(gt, str) else list(gt), S, T, source_path=s, target_path=t)
+            S, T, Ps, Pt, Ls, Lt, F, G = load_pair(s, t, gt, a.cache, kf, o)
             err = lambda p2p: round(100 * float(geodesic_error(T, Pt.to_given(p2p[Ps.index]), G).mean()), 3)
             c = fmhamil.match(Ps.mesh, Pt.mesh, basis_source=Ls, basis_target=Lt, descriptors=F, cache=False)
             r = dict(pair=name, default=err(c.p2p))

@@ -52,6 +52,16 @@ def pair_list(data, coll, split, n):
     return [(p.source, p.target, p.gt) for p in benchmark_pairs(data / coll, split, n, 0, inter)]
 
 
+def load_pair(s, t, gt, cache, kf:int, o:MatchOptions):
+    "(S, T) as read, (Ps, Pt) prepared, their LBO bases (200 functions cached, kf kept), the descriptors of `o`, the ground truth."
+    S, T = load_mesh(s), load_mesh(t)
+    Ps, Pt = prepare_mesh(S), prepare_mesh(T)
+    Ls, Lt = (lbo_basis(P.mesh, 200, cache=cache).truncate(kf) for P in (Ps, Pt))
+    F = tuple(descriptors(L, o.descriptors, o.n_descr, n_keep=o.n_keep) for L in (Ls, Lt))
+    G = read_ground_truth(gt if isinstance(gt, str) else list(gt), S, T, source_path=s, target_path=t)
+    return S, T, Ps, Pt, Ls, Lt, F, G
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("collection", choices=("faust_r", "tosca_r", "faust", "reg"))
@@ -83,13 +93,9 @@ def main():
         if name in done: continue
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
-            S, T = load_mesh(s), load_mesh(t)
-            Ps, Pt = prepare_mesh(S), prepare_mesh(T)
-            Ls, Lt = (lbo_basis(P.mesh, 200, cache=cache).truncate(kf) for P in (Ps, Pt))
+            S, T, Ps, Pt, Ls, Lt, F, G = load_pair(s, t, gt, cache, kf, o)
             if o.basis == "lbo" or adaptive: Bs, Bt = Ls, Lt
             else: Bs, Bt = (compute_basis(P.mesh, o.basis, kf, cache=cache, **o.basis_settings) for P in (Ps, Pt))
-            F = (descriptors(Ls, o.descriptors, o.n_descr, n_keep=o.n_keep), descriptors(Lt, o.descriptors, o.n_descr, n_keep=o.n_keep))
-            G = read_ground_truth(gt if isinstance(gt, str) else list(gt), S, T, source_path=s, target_path=t)
             t0 = time.perf_counter()
             if adaptive: c = fmhamil.match(Ps.mesh, Pt.mesh, descriptors=F, cache=cache, **over)
             else: c = fmhamil.match(Ps.mesh, Pt.mesh, basis_source=Bs, basis_target=Bt, descriptors=F, cache=False, **over)
