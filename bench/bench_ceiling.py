@@ -1,9 +1,9 @@
 """How far the default's maps are from what a functional map of their size can hold (issue 17's diagnosis).
 
     python bench/bench_ceiling.py tosca_r --split tuning --stride 8
-    python bench/bench_ceiling.py faust_r --split tuning --stride 12
+    python bench/bench_ceiling.py faust_r --split tuning --stride 12 --pairs 22
 
-For every `stride`-th pair of a split (the lists of `bench_starts.py`, LBO bases of 200 functions cached under
+For every `stride`-th pair of a split (the first --pairs of them, default all) (the lists of `bench_starts.py`, LBO bases of 200 functions cached under
 --cache), the mean geodesic error / sqrt(target area) x100 of:
   default     `fmhamil.match` as it is (150 functions at the end);
   exact       the default's own 60-function start grown to 150 by exact ZoomOut (every vertex, steps of 5);
@@ -41,6 +41,7 @@ def main():
     ap.add_argument("collection", choices=("faust_r", "tosca_r"))
     ap.add_argument("--split", default="tuning")
     ap.add_argument("--stride", type=int, default=8)
+    ap.add_argument("--pairs", type=int, default=None, help="at most this many of the strided pairs")
     ap.add_argument("--out", default="bench_starts_out")
     ap.add_argument("--cache", default="bench_starts_out/bases")
     a = ap.parse_args()
@@ -50,7 +51,7 @@ def main():
     rows = [json.loads(l) for l in path.open()] if path.exists() else []
     done = {r["pair"] for r in rows}
     o = MatchOptions(); kf = o.k_final
-    for s, t, gt in pair_list(data, a.collection, a.split, None)[::a.stride]:
+    for s, t, gt in pair_list(data, a.collection, a.split, None)[::a.stride][:a.pairs]:
         name = f"{Path(s).stem}->{Path(t).stem}"
         if name in done: continue
         with warnings.catch_warnings():
