@@ -18,7 +18,7 @@ from .cache import digest, remember
 from .descriptor import subsample_descriptors
 from .parallel import both
 from .errors import ConvergenceError, NonFiniteError, NonManifoldError, OptionError, ShapeError
-from .validate import as_count, as_vertex_array
+from .validate import as_count, as_vertex_array, as_weight
 from .mesh import TriMesh, inconsistent_edges, takes_mesh
 
 # %% auto #0
@@ -293,10 +293,7 @@ def _energy(C, problem:FMapProblem, alpha:float, w_dcomm:float, w_orient:float, 
     return e, g
 
 def _check_weights(alpha, w_dcomm, w_orient):
-    for nm, v in (("alpha", alpha), ("w_dcomm", w_dcomm), ("w_orient", w_orient)):
-        if not (isinstance(v, (int, float, np.floating, np.integer)) and np.isfinite(v) and v >= 0):
-            raise OptionError(f"{nm} must be a finite number >= 0, got {v!r}.")
-    return float(alpha), float(w_dcomm), float(w_orient)
+    return as_weight(alpha, "alpha"), as_weight(w_dcomm, "w_dcomm"), as_weight(w_orient, "w_orient")
 
 def fmap_energy(C, problem:FMapProblem, alpha:float=1e-1, w_dcomm:float=0.0, w_orient:float=0.0, grad:bool=False):
     "E(C) (and ∇E (k_t, k_s) if `grad`) of the full energy with weights alpha (Laplacian), w_dcomm, w_orient."

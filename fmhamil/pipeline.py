@@ -24,10 +24,10 @@ from .fmap import SOLVERS, FMapProblem, check_solver, solve_fmap
 from .curvature import heat_smooth
 from .mesh import PreparedMesh, TriMesh, normalize_unit_area, prepare_mesh, takes_mesh, vertex_normals
 from .parallel import both, each
-from .pointmap import fmap_to_p2p, icp_refine, p2p_to_fmap, zoomout
+from .pointmap import W_DESCR, fmap_to_p2p, icp_refine, p2p_to_fmap, zoomout
 from .registry import BASES, basis_kind, compute_basis
 from .starts import distinct_maps, final_score, grow_starts, map_score, score_subset, start_score
-from .validate import as_count, as_p2p, as_vertex_array
+from .validate import as_count, as_p2p, as_vertex_array, as_weight
 
 # %% auto #0
 __all__ = ['REFINEMENTS', 'ADAPTIVE', 'ORIENTATIONS', 'STARTS', 'PRESETS', 'CHOICES', 'signed_volume', 'outward_sign',
@@ -188,6 +188,7 @@ class MatchOptions:
     k_final: int = _opt(150, "functions after ZoomOut", kind="count")
     k_start: int = _opt(30, "leading block of the fitted map that ZoomOut starts from", kind="count")
     step: int = _opt(5, "functions ZoomOut adds per step", kind="count")
+    w_descr_zoomout: float = _opt(W_DESCR, "weight of descriptor preservation in each step of the final ZoomOut, relative to the descriptors' largest squared singular value (0: plain ZoomOut)", kind="weight")
     orientation: str = _opt("auto", "orientation handling: auto (both candidates, the better kept), term (the term only), none", choices=ORIENTATIONS)
     start: str = _opt("multi", "how the map starts: multi (sign and descriptor starts grown by ZoomOut, the one covering most of the target kept), fit (one fit at k)", choices=STARTS)
     samples: int|str = _opt(2000, "source vertices the refinement iterates on ('all': every vertex)", kind="count_or_all")
@@ -204,6 +205,7 @@ class MatchOptions:
             raise OptionError(f"potential='adaptive' shapes the potential of a basis; basis {self.basis!r} has none: use "
                               f"{tuple(b for b in BASES if 'potential' in BASES[b].parameters)}.")
         put("n_keep", None if self.n_keep in (None, "all") else _count(self.n_keep, "n_keep", True))
+        put("w_descr_zoomout", as_weight(self.w_descr_zoomout, "w_descr_zoomout"))
         put("samples", "all" if self.samples in (None, "all") else _count(self.samples, "samples", True))
         for name in ("mu", "beta", "share"):
             v = getattr(self, name)
@@ -294,13 +296,13 @@ def _solve(problem:FMapProblem, o:MatchOptions):
     if caught: info["warning"] = str(caught[-1].message)
     return C, info
 
-def _refine(C0:np.ndarray, Bs:Basis, Bt:Basis, o:MatchOptions, target:TriMesh, k_start:int, vertices=None):
-    "(C, p2p, refine time, conversion time); ZoomOut starts from C0's leading k_start block; with `vertices`, p2p holds their images only."
+def _refine(C0:np.ndarray, Bs:Basis, Bt:Basis, o:MatchOptions, target:TriMesh, k_start:int, vertices=None, descriptors=None):
+    "(C, p2p, refine time, conversion time); ZoomOut starts from C0's leading k_start block, with `descriptors` (an FMapProblem at k_final) preserved by its steps; with `vertices`, p2p holds their images only."
     samples = None if o.samples == "all" else o.samples
     if o.refine == "zoomout":   # sampled steps reach every target vertex along its edges
         ks = min(k_start, *C0.shape)                              # from the fitted map's leading block (see MatchOptions)
         C, T, info = zoomout(C0[:ks, :ks], Bs, Bt, o.k_final, step=o.step, samples=samples, target_mesh=target,
-                             vertices=vertices)
+                             vertices=vertices, descriptors=descriptors, w_descr=o.w_descr_zoomout)
         return C, T, info["time_iterations"], info["time_final"]
     k = C0.shape[0]
     if o.refine == "icp":
@@ -421,13 +423,19 @@ def _match_prepared(source:TriMesh, target:TriMesh, o:MatchOptions, protocol:str
     timings["select"] = time.perf_counter() - t0
     # 5. refine the chosen map and convert it; many starts: the best few, each refined whole, scored again
     progress("refine")
+    # ZoomOut's descriptor term (pointmap.zoomout): the descriptors' coefficients at k_final, once
+    zd = (FMapProblem(None, None, Bs, Bt, F_s, F_t, k_s=o.k_final, k_t=o.k_final)
+          if o.refine == "zoomout" and o.w_descr_zoomout > 0 else None)
     if o.start == "multi":
         cands = [ranked[i] for i in distinct_maps([C for _, C, _ in ranked], _DISTINCT)]   # one per basin
         cands = [c for c in cands if c[2] >= cands[0][2] - _REFINE_GAP * abs(cands[0][2])][:_REFINED_STARTS]
         # a big source with several candidates: each scored on a subset, the winner converted whole
         v = score_subset(source.n_vertices) if len(cands) > 1 else None
+        # several candidates: compared after plain ZoomOut, the winner refined again with the descriptor term
+        polish = zd is not None and len(cands) > 1
         t1 = time.perf_counter()
-        done = each(lambda c: (c[0], c[1], *_refine(c[1], Bs, Bt, o, target, c[1].shape[0], v)), cands)   # side by side
+        done = each(lambda c: (c[0], c[1], *_refine(c[1], Bs, Bt, o, target, c[1].shape[0], v, None if polish else zd)),
+                    cands)   # side by side
         wall, t1 = time.perf_counter() - t1, time.perf_counter()
         if len(done) > 1:               # a choice to make: distortion and fine-scale curvature weigh in (fmhamil.starts)
             final = each(lambda d: final_score(d[2], Bs, Bt, d[3], source, target, v, outward), done)
@@ -437,14 +445,17 @@ def _match_prepared(source:TriMesh, target:TriMesh, o:MatchOptions, protocol:str
         busy = [sum(d[4] for d in done), sum(d[5] for d in done)]      # the candidates' own seconds, split ...
         share = busy[0] / sum(busy) if sum(busy) > 0 else 1.0          # ... the wall time when they ran side by side
         t_ref, t_conv = wall * share + time.perf_counter() - t1, wall * (1 - share)
-        if v is not None:
+        if polish:
+            C, T, t_r, t_c = _refine(C0, Bs, Bt, o, target, C0.shape[0], None, zd)
+            t_ref, t_conv = t_ref + t_r, t_conv + t_c
+        elif v is not None:
             t1 = time.perf_counter()
             T = fmap_to_p2p(C, Bs.truncate(C.shape[1]), Bt.truncate(C.shape[0]))
             t_conv += time.perf_counter() - t1
-        info.update(final_scores={d[0]: f for d, f in zip(done, final)}, chosen=name)
+        info.update(final_scores={d[0]: f for d, f in zip(done, final)}, chosen=name, polished=polish)
     else:
         C0 = fits[best][0]
-        C, T, t_ref, t_conv = _refine(C0, Bs, Bt, o, target, o.k_start)
+        C, T, t_ref, t_conv = _refine(C0, Bs, Bt, o, target, o.k_start, descriptors=zd)
     timings["refine"], timings["conversion"] = t_ref, t_conv
     if o.orientation != "none": info["final_orientation_score"] = sign * orientation_score(source, target, T)
     params = dict(o.to_dict(), **o.basis_settings, protocol=protocol, k_basis=k_need)

@@ -13,13 +13,14 @@ from scipy.spatial import cKDTree
 
 from .errors import ConvergenceError, NonFiniteError, OptionError, ShapeError
 from .basis import as_basis
+from .fmap import FMapProblem
 from .cache import remember
 from .mesh import TriMesh, adjacency_matrix, takes_mesh
 from .parallel import one_blas_thread
-from .validate import as_count, as_matrix, as_p2p
+from .validate import as_count, as_matrix, as_p2p, as_weight
 
 # %% auto #0
-__all__ = ['KNN_METHODS', 'SPACES', 'knn', 'p2p_to_fmap', 'fmap_to_p2p', 'icp_refine', 'local_nn', 'zoomout']
+__all__ = ['KNN_METHODS', 'SPACES', 'W_DESCR', 'knn', 'p2p_to_fmap', 'fmap_to_p2p', 'icp_refine', 'local_nn', 'zoomout']
 
 # %% ../nbs/05a_pointmap.ipynb #ffd0b3ea
 KNN_METHODS = ("auto", "tree", "blas", "cluster")
@@ -450,10 +451,41 @@ def local_nn(X, Y, start, graph) -> np.ndarray:
 _FINAL_STEPS = 2      # sampled ZoomOut: steps at k_final from the source samples onto every target vertex
 _SEED_TARGETS = 500   # ZoomOut along the target's edges: sampled target vertices that start a second walk
 
+W_DESCR = 1e-3        # ZoomOut's descriptor term, relative to ‖A_k‖²: chosen on the tuning lists (bench/HISTORY.md)
+
+def _descriptor_arrays(descriptors, Bs, Bt, k:int) -> tuple[np.ndarray, np.ndarray]:
+    "(A (k, d), B (k, d)): the descriptors' coefficients in the leading k functions of each basis."
+    if isinstance(descriptors, FMapProblem):
+        P = descriptors
+        for B, Pb, nm in ((Bs, P.Bs, "source"), (Bt, P.Bt, "target")):
+            if Pb is not None and Pb.n != as_basis(B, nm).n:
+                raise ShapeError(f"the descriptors' FMapProblem has a {nm} basis of {Pb.n} vertices but ZoomOut's has "
+                                 f"{as_basis(B, nm).n}; build it on the bases ZoomOut refines in.")
+    else:
+        try: F_s, F_t = descriptors
+        except (TypeError, ValueError):
+            raise OptionError("descriptors must be a pair (F_source, F_target) of per-vertex arrays, or an FMapProblem "
+                              f"on these bases; got {type(descriptors).__name__}.") from None
+        P = FMapProblem(None, None, as_basis(Bs, "Bs"), as_basis(Bt, "Bt"), F_s, F_t, k_s=k, k_t=k)
+    if P.k_s < k or P.k_t < k:
+        raise ShapeError(f"the descriptors' FMapProblem has {P.k_s} (source) / {P.k_t} (target) functions but ZoomOut "
+                         f"grows the map to k_final = {k}; build it with k_s = k_t = {k}, or pass (F_source, F_target).")
+    return P.A[:k], P.B[:k]
+
+def _descriptor_step(C:np.ndarray, A:np.ndarray, B:np.ndarray, w:float) -> np.ndarray:
+    "argmin_X ‖X A − B‖² + l ‖X − C‖² with l = w ‖A‖₂² (A, B cut to C's sizes): C pulled toward preserving the descriptors."
+    k_t, k_s = C.shape
+    A, B = A[:k_s], B[:k_t]
+    l = w * np.linalg.norm(A, 2) ** 2
+    if l == 0: return C                  # descriptors with no component in these functions: nothing to preserve
+    # X (A Aᵀ + l I) = B Aᵀ + l C; the matrix is symmetric, so one solve of its transpose
+    return np.linalg.solve(A @ A.T + l * np.eye(k_s), (B @ A.T + l * C).T).T
+
 @takes_mesh
 def zoomout(init, Bs, Bt, k_final:int, step:int=1, k_init:int|None=None, samples=3000, seed:int=0,
-            space:str="source", method:str="auto", vertices=None, target_mesh:TriMesh|None=None) -> tuple[np.ndarray, np.ndarray, dict]:
-    "ZoomOut (Melzi et al. 2019) from a map `init` (C0 (k_t, k_s), or p2p (n_s,) with `k_init`) to k_final functions: (C, p2p (n_s,), info); with `vertices`, p2p holds the images of those source vertices only; with `target_mesh`, sampled steps reach every target vertex by walks along its edges."
+            space:str="source", method:str="auto", vertices=None, target_mesh:TriMesh|None=None, descriptors=None,
+            w_descr:float=W_DESCR) -> tuple[np.ndarray, np.ndarray, dict]:
+    "ZoomOut (Melzi et al. 2019) from a map `init` (C0 (k_t, k_s), or p2p (n_s,) with `k_init`) to k_final functions: (C, p2p (n_s,), info); with `vertices`, p2p holds the images of those source vertices only; with `target_mesh`, sampled steps reach every target vertex by walks along its edges; with `descriptors` ((F_s, F_t) per-vertex arrays, or an FMapProblem), each step's C also preserves them, with weight `w_descr`."
     t0 = time.perf_counter()
     Vs, _ = _basis_arrays(Bs, "Bs"); Vt, _ = _basis_arrays(Bt, "Bt")
     kmax = min(Vs.shape[1], Vt.shape[1])
@@ -475,7 +507,12 @@ def zoomout(init, Bs, Bt, k_final:int, step:int=1, k_init:int|None=None, samples
     graph = None if target_mesh is None else _graph_csr(target_mesh, Vt.shape[0])
     if graph is not None and isinstance(samples, (int, np.integer)) and not isinstance(samples, bool):
         samples = (samples, min(int(samples), _SEED_TARGETS))     # target samples only seed the walks
+    w_descr = as_weight(w_descr, "w_descr")
     S = _Sampled(Bs, Bt, samples, seed, k_final)
+    fit = S.to_fmap                  # each step's C from the point map; with descriptors, pulled toward preserving them
+    if descriptors is not None and w_descr > 0:
+        A, B = _descriptor_arrays(descriptors, Bs, Bt, k_final)
+        fit = lambda T, k_s, k_t, all_targets=False: _descriptor_step(S.to_fmap(T, k_s, k_t, all_targets), A, B, w_descr)
     k_t, k_s = C.shape
     sizes, changed, T_prev = [], [], None
     if graph is not None and S.src is not None:
@@ -484,7 +521,7 @@ def zoomout(init, Bs, Bt, k_final:int, step:int=1, k_init:int|None=None, samples
         with one_blas_thread():      # small products: one BLAS thread is faster (measured)
             while k_s < k_final or k_t < k_final:
                 k_s, k_t = min(k_s + step, k_final), min(k_t + step, k_final)
-                C = S.to_fmap(T, k_s, k_t, all_targets=True)
+                C = fit(T, k_s, k_t, all_targets=True)
                 sizes.append(k_s if k_s == k_t else (k_t, k_s))
                 if k_s < k_final or k_t < k_final:
                     T_new = S.walk(C, space, T, graph)
@@ -494,15 +531,16 @@ def zoomout(init, Bs, Bt, k_final:int, step:int=1, k_init:int|None=None, samples
             T = S.to_p2p(C, space, method)
             if T_prev is not None: changed.append(float(np.mean(T != T_prev)))
             k_s, k_t = min(k_s + step, k_final), min(k_t + step, k_final)
-            C = S.to_fmap(T, k_s, k_t); T_prev = T
+            C = fit(T, k_s, k_t); T_prev = T
             sizes.append(k_s if k_s == k_t else (k_t, k_s))
         for _ in range(_FINAL_STEPS if S.tgt is not None else 0):
             # steps at k_final onto *all* target vertices: they remove the target sampling from the final C
-            C = S.to_fmap(S.to_p2p(C, space, method, all_targets=True), k_final, k_final, all_targets=True)
+            C = fit(S.to_p2p(C, space, method, all_targets=True), k_final, k_final, all_targets=True)
     t1 = time.perf_counter()
     p2p = S.full_p2p(C, space, method, v) if v is None or v.size else np.zeros(0, np.int64)
     t2 = time.perf_counter()
     info = dict(space=space, iterations=len(sizes), sizes=sizes, changed=changed, n_source_samples=S.n_source,
                 n_target_samples=S.n_target, walks=graph is not None and S.src is not None,
+                w_descr=w_descr if descriptors is not None else 0.0,
                 time_iterations=t1 - t0, time_final=t2 - t1, time_total=t2 - t0)
     return C, p2p, info

@@ -10,7 +10,7 @@ import numpy as np
 from .errors import NonFiniteError, OptionError, ShapeError
 
 # %% auto #0
-__all__ = ['as_vertex_array', 'as_matrix', 'as_count', 'as_time', 'as_vertex_indices', 'as_p2p', 'as_errors']
+__all__ = ['as_vertex_array', 'as_matrix', 'as_count', 'as_time', 'as_weight', 'as_vertex_indices', 'as_p2p', 'as_errors']
 
 # %% ../nbs/00_validate.ipynb #6764134f
 def as_vertex_array(x, n:int, name:str="array", ndim:int|None=None, finite:bool=True) -> np.ndarray:
@@ -58,6 +58,13 @@ def as_time(t, name:str="t") -> float:
     if not (np.isfinite(v) and v >= 0):
         raise OptionError(f"{name} must be finite and >= 0 (a diffusion time on the unit-area mesh, e.g. 1e-3), got {v}.")
     return v
+
+# %% ../nbs/00_validate.ipynb #va0weig2
+def as_weight(w, name:str) -> float:
+    "`w` as a finite float >= 0 (the weight of an energy term; 0: off); otherwise OptionError saying so."
+    if not (isinstance(w, (int, float, np.floating, np.integer)) and not isinstance(w, bool) and np.isfinite(w) and w >= 0):
+        raise OptionError(f"{name} must be a finite number >= 0, got {w!r}.")
+    return float(w)
 
 # %% ../nbs/00_validate.ipynb #4451b0c9
 def _index_array(x, name:str) -> np.ndarray:

@@ -7,6 +7,7 @@ from fmhamil.data import inverse_permutation, load_pair, permute_vertices, synth
 from fmhamil.evaluation import geodesic_error
 from fmhamil.errors import FmhamilError, NonFiniteError, OptionError, ShapeError
 import fmhamil.pipeline as fm
+from fmhamil.fmap import FMapProblem
 from fmhamil.pipeline import PRESETS, Correspondence, MatchOptions, match, orientation_score, score_faces
 from fmhamil.mesh import icosphere, total_area
 
@@ -201,15 +202,42 @@ def test_side_by_side_starts_and_candidates_equal_serial(data_dir, monkeypatch):
     assert serial.info["start_scores"] == side.info["start_scores"] and serial.info["final_scores"] == side.info["final_scores"]
 
 
+def test_candidates_are_compared_before_the_descriptor_term(data_dir):
+    """A FAUST_r pair with two refined candidates: they are compared after plain ZoomOut (w_descr_zoomout=0 gives the
+    same scores and choice), then the winner alone is refined again with the descriptor term, which preserves the
+    descriptors better than the plain map and stays as accurate (within 5 %)."""
+    from fmhamil.datasets import PairSpec
+    from fmhamil.descriptor import descriptors
+    from fmhamil.mesh import load_mesh
+    files = [data_dir / "faust_r" / f"tr_reg_0{i}.off" for i in (41, 67)]
+    S, T = (load_mesh(f) for f in files)
+    r = match(S, T, cache=False)
+    plain = match(S, T, w_descr_zoomout=0, basis_source=r.basis_source, basis_target=r.basis_target, cache=False)
+    assert r.info["polished"] and not plain.info["polished"] and len(r.info["final_scores"]) >= 2
+    assert r.info["final_scores"] == plain.info["final_scores"] and r.info["chosen"] == plain.info["chosen"]
+    assert np.array_equal(r.C_init, plain.C_init)
+    o = PRESETS["default"]
+    F_s, F_t = (descriptors(B, o.descriptors, o.n_descr, n_keep=o.n_keep) for B in (r.basis_source, r.basis_target))
+    P = FMapProblem(None, None, r.basis_source, r.basis_target, F_s, F_t, k_s=o.k_final, k_t=o.k_final)
+    resid = lambda C: np.linalg.norm(C @ P.A - P.B)
+    assert resid(r.C) < resid(plain.C)
+    G = PairSpec(*map(str, files)).ground_truth(S, T)             # the .vts rows beside the meshes
+    err = lambda c: _error(T, c.p2p, G).mean()
+    assert err(r) < 1.05 * err(plain)
+
+
 def test_zoomout_starts_from_the_leading_block(pair, fit_result):
     "start='fit': k_start picks the leading block of the fitted map that ZoomOut grows; any k_start >= k means the whole map."
+    from fmhamil.descriptor import descriptors
     from fmhamil.pointmap import zoomout
     default_result = fit_result
     p = PRESETS["default"].replace(start="fit")
     Bs, Bt, C0 = default_result.basis_source, default_result.basis_target, default_result.C_init
     assert C0.shape == (p.k, p.k) and p.k_start < p.k
     ks = p.k_start
-    C, T, _ = zoomout(C0[:ks, :ks], Bs, Bt, p.k_final, step=p.step, samples=p.samples, target_mesh=pair.target)
+    F = [descriptors(B, p.descriptors, p.n_descr, n_keep=p.n_keep) for B in (Bs, Bt)]    # the fit's, preserved by ZoomOut too
+    C, T, _ = zoomout(C0[:ks, :ks], Bs, Bt, p.k_final, step=p.step, samples=p.samples, target_mesh=pair.target,
+                      descriptors=F, w_descr=p.w_descr_zoomout)
     assert np.array_equal(T, default_result.p2p) and np.allclose(C, default_result.C)
     whole = [match(pair.source, pair.target, start="fit", k_start=v, basis_source=Bs, basis_target=Bt).p2p for v in (p.k, 999)]
     assert np.array_equal(*whole)

@@ -10,8 +10,8 @@ import scipy.linalg as sla
 
 from fmhamil.data import permute_vertices
 from fmhamil.mesh import adjacency_matrix
-from fmhamil.pointmap import (_SEED_TARGETS, _Sampled, _knn_method, fmap_to_p2p, icp_refine, knn, local_nn, p2p_to_fmap,
-                              zoomout)
+from fmhamil.pointmap import (_SEED_TARGETS, W_DESCR, _Sampled, _descriptor_step, _knn_method, fmap_to_p2p, icp_refine, knn,
+                              local_nn, p2p_to_fmap, zoomout)
 
 K = 50
 
@@ -462,3 +462,45 @@ def test_zoomout_walks_follow_a_renumbered_target(wolf, zoom):
 def test_zoomout_walks_need_the_target_mesh(wolf, zoom):
     with pytest.raises(ShapeError, match="target mesh"):
         zoomout(zoom["C20"], wolf["Bs"], wolf["Bt"], 30, samples=1000, target_mesh=icosphere(2))
+
+
+def test_zoomout_descriptor_term(wolf, zoom):
+    """Each step's C pulled toward preserving the descriptors: a lower descriptor residual than plain ZoomOut, the
+    wolf's error (one triangulation, near the ground truth's) within a bound; w_descr = 0 is plain ZoomOut; the walked, sampled run follows a
+    renumbered target (descriptor rows renumbered with it); bad descriptors and weights are refused."""
+    from fmhamil.descriptor import descriptors
+    from fmhamil.fmap import FMapProblem
+    Bs, Bt, gt, tgt, C20 = wolf["Bs"], wolf["Bt"], wolf["gt"], wolf["tgt"], zoom["C20"]
+    F = (descriptors(Bs, n_keep=40), descriptors(Bt, n_keep=40))
+    C0, p0, _ = zoom["exact"]
+    C1, p1, info = zoomout(C20, Bs, Bt, K, samples=None, descriptors=F)
+    P = FMapProblem(None, None, Bs, Bt, *F, k_s=K, k_t=K)
+    resid = lambda C: np.linalg.norm(C @ P.A - P.B)
+    assert info["w_descr"] == W_DESCR and resid(C1) < resid(C0)
+    # measured 0.0099 against 0.0084 here (20 -> 50, exact); from 60 to 150 functions 0.00079 against 0.00082
+    assert err(p1, gt, tgt) < 1.3 * err(p0, gt, tgt)
+    assert np.array_equal(zoomout(C20, Bs, Bt, K, samples=None, descriptors=F, w_descr=0.0)[0], C0)
+    # the closed form of one step is the minimiser: its gradient vanishes
+    X = _descriptor_step(C0, P.A, P.B, 0.01)
+    l = 0.01 * np.linalg.norm(P.A, 2) ** 2
+    assert np.abs((X @ P.A - P.B) @ P.A.T + l * (X - C0)).max() < 1e-8 * np.abs(l * C0).max()
+    perm = np.random.default_rng(5).permutation(Bt.n); inv = np.argsort(perm)
+    rng = np.random.default_rng(6)
+    si, ti = rng.choice(Bs.n, 800, replace=False), rng.choice(Bt.n, 300, replace=False)
+    Ca, pa, _ = zoomout(C20, Bs, Bt, 40, samples=(si, ti), target_mesh=tgt, descriptors=F)
+    Cb, pb, _ = zoomout(C20, Bs, permuted(Bt, perm), 40, samples=(si, inv[ti]), target_mesh=permute_vertices(tgt, perm),
+                        descriptors=(F[0], F[1][perm]))
+    # B's sums run in another order, and each step's solve (condition up to 1 / w_descr) magnifies that round-off
+    assert np.abs(Ca - Cb).max() < 1e-6 and np.array_equal(perm[pb], pa)
+    with pytest.raises(ShapeError, match="F_s"): zoomout(C20, Bs, Bt, K, descriptors=(F[0][:-1], F[1]))
+    with pytest.raises(NonFiniteError): zoomout(C20, Bs, Bt, K, descriptors=(F[0], np.full_like(F[1], np.nan)))
+    for bad in (-1.0, float("nan"), True, "0.1"):
+        with pytest.raises(OptionError, match="w_descr must be a finite number"): zoomout(C20, Bs, Bt, K, descriptors=F, w_descr=bad)
+    with pytest.raises(OptionError, match="pair"): zoomout(C20, Bs, Bt, K, descriptors=F[0])
+    with pytest.raises(ShapeError, match=f"k_final = {K}"): zoomout(C20, Bs, Bt, K, descriptors=FMapProblem(None, None, Bs, Bt, *F, k_s=30, k_t=30))
+    Bo = lbo_basis(icosphere(3), K, cache=False)                     # a problem on other bases is refused
+    with pytest.raises(ShapeError, match="build it on the bases"):
+        zoomout(C20, Bs, Bt, K, descriptors=FMapProblem(None, None, Bs, Bo, F[0], F[1][:Bo.n], k_s=K, k_t=K))
+    # descriptors with nothing to preserve (zero) leave plain ZoomOut, instead of a singular solve
+    Z = np.zeros((Bs.n, 3))
+    assert np.array_equal(zoomout(C20, Bs, Bt, K, samples=None, descriptors=(Z, Z))[0], C0)
