@@ -223,7 +223,7 @@ def test_candidates_are_compared_before_the_descriptor_term(data_dir):
     assert resid(r.C) < resid(plain.C)
     G = PairSpec(*map(str, files)).ground_truth(S, T)             # the .vts rows beside the meshes
     err = lambda c: _error(T, c.p2p, G).mean()
-    assert err(r) < 1.05 * err(plain)
+    assert err(r) < 1.05 * err(plain)          # measured 0.0231 against 0.0228: one of the pairs where it costs a little
 
 
 def test_zoomout_starts_from_the_leading_block(pair, fit_result):
