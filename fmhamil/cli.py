@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from .errors import ConvergenceError, DataNotFoundError, FmhamilError, OptionError, ShapeError
+from .validate import as_weight
 
 # %% auto #0
 __all__ = ['NORMALIZATION', 'DEMO_LABELS', 'DEMO_PROTOCOLS', 'progress', 'say', 'StageProgress', 'read_map', 'write_map_txt',
@@ -408,8 +409,8 @@ def _count_or_all(s:str):
 def _weight(s:str) -> float:
     try: v = float(s)
     except ValueError: raise argparse.ArgumentTypeError(f"{s!r} is not a number") from None
-    if not (np.isfinite(v) and v >= 0): raise argparse.ArgumentTypeError(f"{v} must be a finite number >= 0")
-    return v
+    try: return as_weight(v, "a weight")                      # the package's one weight check
+    except OptionError as e: raise argparse.ArgumentTypeError(str(e)) from None
 
 _OPTION_TYPES = {"count": _positive_int, "number": float, "weight": _weight, "count_or_all": _count_or_all, None: str}
 
